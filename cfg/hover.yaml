@@ -1,0 +1,44 @@
+# Stage 2 of the recipe: fly to a fixed target with CTBR actions.
+# Select one of the three targets with --set hover.target_index=1 (or 2).
+task: hover
+num_envs: 4096
+seed: 0
+vehicle: cf2
+sim:
+  physics_dt: 0.005   # 200 Hz physics
+  substeps: 4         # 50 Hz policy
+termination:
+  episode_length_s: 8.0         # 400 policy steps
+  world_low: [-3.0, -3.0, 0.0]  # z < 0: hit the floor
+  world_high: [3.0, 3.0, 3.0]
+hover:
+  targets: [[0.0, 0.0, 1.0], [1.0, -1.0, 1.5], [-1.0, 1.0, 0.5]]
+  target_index: 0
+reward:
+  progress: 1.0
+  orientation: -0.2
+  crash: -5.0
+  alive: 0.1
+reset:
+  pos_low: [-1.0, -1.0, 0.5]
+  pos_high: [1.0, 1.0, 1.5]
+  max_tilt_rad: 0.3
+  max_yaw_rad: 3.14159
+  max_lin_vel: 0.5
+  max_ang_vel: 1.0
+ppo:
+  learning_rate: 1.0e-3
+  schedule: adaptive
+  num_learning_epochs: 5
+  num_mini_batches: 4
+  entropy_coef: 0.005
+  gamma: 0.99
+  lam: 0.95
+policy:
+  actor_hidden_dims: [64, 64]
+  critic_hidden_dims: [64, 64]
+  init_std: 1.0
+runner:
+  num_steps_per_env: 24
+  max_iterations: 100
+  save_interval: 25

@@ -1,0 +1,377 @@
+"""Typed task configuration: dataclasses, YAML loading and `--set a.b=c` overrides.
+
+Every section is a dataclass whose fields carry a docstring-style comment. Loading is strict:
+an unknown key or a value of the wrong type raises `ConfigError` with a one-line message that
+names the offending key, so a typo in a YAML file never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+CFG_DIR = Path(__file__).resolve().parent.parent / "cfg"
+ASSET_DIR = Path(__file__).resolve().parent / "assets"
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is malformed; the message names the key."""
+
+
+@dataclass
+class SimConfig:
+    """Physics stepping."""
+
+    physics_dt: float = 0.005
+    """MuJoCo timestep in seconds (one controller + physics substep)."""
+    substeps: int = 4
+    """Physics substeps per policy step; step_dt = physics_dt * substeps (0.02 s = 50 Hz)."""
+    use_graph: bool = True
+    """Capture the whole env step as one Warp graph and replay it (False: launch eagerly, for debugging)."""
+
+    def __post_init__(self) -> None:
+        _require(self.physics_dt > 0, "sim.physics_dt", "must be > 0")
+        _require(self.substeps >= 1, "sim.substeps", "must be >= 1")
+
+
+@dataclass
+class ControllerConfig:
+    """CTBR rate loop: u = K_p (w_des - w) + w x (J w), then the mixer."""
+
+    kp: list[float] = field(default_factory=lambda: [1.0e-3, 1.0e-3, 6.0e-4])
+    """Proportional rate gain per body axis (roll, pitch, yaw) in N m / (rad/s)."""
+    f_des_g_range: list[float] = field(default_factory=lambda: [0.0, 2.0])
+    """Collective thrust range in units of g (mass-normalized); action -1 -> low, +1 -> high."""
+    rate_limit_rad_s: list[float] = field(default_factory=lambda: [10.0, 10.0, 3.0])
+    """Body-rate command range (roll, pitch, yaw) in rad/s; action +-1 -> +-limit."""
+
+    def __post_init__(self) -> None:
+        _require(len(self.kp) == 3 and min(self.kp) > 0, "controller.kp", "needs 3 positive gains")
+        lo_hi = self.f_des_g_range
+        _require(len(lo_hi) == 2 and 0 <= lo_hi[0] < lo_hi[1], "controller.f_des_g_range", "needs [low, high]")
+        rl = self.rate_limit_rad_s
+        _require(len(rl) == 3 and min(rl) > 0, "controller.rate_limit_rad_s", "needs 3 positive limits")
+
+
+@dataclass
+class RewardConfig:
+    """Per-step reward terms (the recipe's hover reward by default)."""
+
+    progress: float = 1.0
+    """Weight of potential(t) - potential(t-1), potential = -distance to the target (m)."""
+    orientation: float = -0.2
+    """Weight of |q_xyz|, the norm of the attitude quaternion's vector part."""
+    crash: float = -5.0
+    """Reward on a terminating crash."""
+    alive: float = 0.1
+    """Reward on every non-terminal step."""
+
+
+@dataclass
+class ResetConfig:
+    """Random initial states, drawn per env in the reset kernel."""
+
+    pos_low: list[float] = field(default_factory=lambda: [-1.0, -1.0, 0.5])
+    """Lower corner of the spawn box (m)."""
+    pos_high: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5])
+    """Upper corner of the spawn box (m)."""
+    max_tilt_rad: float = 0.3
+    """Roll and pitch drawn uniformly in +-max_tilt_rad."""
+    max_yaw_rad: float = 3.14159
+    """Yaw drawn uniformly in +-max_yaw_rad."""
+    max_lin_vel: float = 0.5
+    """Each linear velocity component uniform in +-max_lin_vel (m/s)."""
+    max_ang_vel: float = 1.0
+    """Each body rate component uniform in +-max_ang_vel (rad/s)."""
+    cartpole_noise: float = 0.01
+    """Cart-pole: qpos and qvel uniform in +-cartpole_noise."""
+
+    def __post_init__(self) -> None:
+        _require(len(self.pos_low) == 3 and len(self.pos_high) == 3, "reset.pos_low/pos_high", "need 3 values")
+        _require(all(lo <= hi for lo, hi in zip(self.pos_low, self.pos_high)), "reset.pos_low", "must be <= pos_high")
+
+
+@dataclass
+class TerminationConfig:
+    """Crash and time-out conditions."""
+
+    episode_length_s: float = 8.0
+    """Time-out after this many seconds (400 policy steps at 50 Hz)."""
+    world_low: list[float] = field(default_factory=lambda: [-3.0, -3.0, 0.0])
+    """Lower corner of the world box; leaving it (or z below it: the floor) is a crash (m)."""
+    world_high: list[float] = field(default_factory=lambda: [3.0, 3.0, 3.0])
+    """Upper corner of the world box (m)."""
+    cartpole_max_angle_rad: float = 0.2
+    """Cart-pole: the episode ends when |pole angle| exceeds this."""
+    cartpole_max_pos: float = 1.0
+    """Cart-pole: the episode ends when |cart position| exceeds this (m)."""
+
+    def __post_init__(self) -> None:
+        _require(self.episode_length_s > 0, "termination.episode_length_s", "must be > 0")
+        _require(len(self.world_low) == 3 and len(self.world_high) == 3, "termination.world_low", "need 3 values")
+
+
+@dataclass
+class HoverConfig:
+    """The hover task's target."""
+
+    targets: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 1.0], [1.0, -1.0, 1.5], [-1.0, 1.0, 0.5]])
+    """Candidate hover targets (m), world frame."""
+    target_index: int = 0
+    """Which of `targets` this run flies to."""
+
+    def __post_init__(self) -> None:
+        _require(all(len(t) == 3 for t in self.targets), "hover.targets", "each target needs 3 values")
+        _require(0 <= self.target_index < len(self.targets), "hover.target_index", f"must be in [0, {len(self.targets)})")
+
+    @property
+    def target(self) -> list[float]:
+        return self.targets[self.target_index]
+
+
+@dataclass
+class PPOConfig:
+    """rsl-rl PPO hyperparameters (passed through to `rsl_rl.algorithms.PPO`)."""
+
+    learning_rate: float = 1.0e-3
+    """Adam step size (initial value under the adaptive schedule)."""
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    """'adaptive' scales the learning rate to keep the KL near desired_kl."""
+    desired_kl: float = 0.01
+    """Target KL for the adaptive schedule."""
+    num_learning_epochs: int = 5
+    """Passes over each rollout."""
+    num_mini_batches: int = 4
+    """Minibatches per epoch."""
+    clip_param: float = 0.2
+    """PPO ratio clip."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lam: float = 0.95
+    """GAE lambda."""
+    value_loss_coef: float = 1.0
+    """Value loss weight."""
+    entropy_coef: float = 0.005
+    """Entropy bonus weight."""
+    max_grad_norm: float = 1.0
+    """Gradient norm clip."""
+
+
+@dataclass
+class PolicyConfig:
+    """Actor and critic MLPs."""
+
+    actor_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
+    """Hidden layer widths of the actor."""
+    critic_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
+    """Hidden layer widths of the critic."""
+    activation: str = "elu"
+    """Activation function name understood by rsl-rl."""
+    init_std: float = 1.0
+    """Initial action standard deviation (normalized action units)."""
+    obs_normalization: bool = True
+    """Running mean/std normalization of observations (saved with the policy)."""
+
+
+@dataclass
+class RunnerConfig:
+    """Training loop."""
+
+    num_steps_per_env: int = 24
+    """Rollout length per env per PPO iteration."""
+    max_iterations: int = 100
+    """PPO iterations of a run."""
+    save_interval: int = 50
+    """Write a checkpoint every this many iterations (plus on Ctrl-C and at the end)."""
+    torch_threads: int = 0
+    """torch.set_num_threads for the update; 0 keeps torch's default."""
+
+
+@dataclass
+class TaskConfig:
+    """One task: which env family, its parameters, and how to train it."""
+
+    task: Literal["cartpole", "hover"] = "hover"
+    """Env family (selects the Warp task kernels)."""
+    num_envs: int = 4096
+    """Parallel environments (MuJoCo worlds)."""
+    seed: int = 0
+    """Seeds torch and the per-env RNG of the reset kernel."""
+    vehicle: str = "cf2"
+    """Vehicle name: warpquad/assets/<vehicle>.xml and <vehicle>.yaml (quadcopter tasks)."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    reset: ResetConfig = field(default_factory=ResetConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    hover: HoverConfig = field(default_factory=HoverConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    runner: RunnerConfig = field(default_factory=RunnerConfig)
+
+    def __post_init__(self) -> None:
+        _require(self.num_envs >= 1, "num_envs", "must be >= 1")
+
+
+@dataclass
+class VehicleConfig:
+    """Quadcopter parameters that are not in the MJCF (mass and inertia are read from the MJCF)."""
+
+    arm_length: float
+    """Distance from the centre of mass to each motor axis (m); motors sit on the diagonals (X layout)."""
+    max_thrust: float
+    """Maximum thrust of one motor (N)."""
+    yaw_torque_coeff: float
+    """Reaction yaw torque per newton of thrust (m): tau_z = c * T."""
+    thrust_to_weight: float
+    """4 * max_thrust / (m g); checked against the MJCF mass on load."""
+
+    def __post_init__(self) -> None:
+        for name in ("arm_length", "max_thrust", "yaw_torque_coeff", "thrust_to_weight"):
+            _require(getattr(self, name) > 0, f"vehicle.{name}", "must be > 0")
+
+
+# ----------------------------------------------------------------------------------------------
+# Loading
+
+
+def _require(cond: bool, key: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"invalid value for '{key}': {msg}")
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    """Convert a YAML value to the annotated type, or raise ConfigError naming `key`."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"'{key}' must be a mapping, got {type(value).__name__}")
+        return from_dict(tp, value, prefix=key + ".")
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            raise ConfigError(f"invalid value for '{key}': {value!r} (choose from {list(typing.get_args(tp))})")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(value, args[0], key)
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"'{key}' must be a list, got {value!r}")
+        (item_tp,) = typing.get_args(tp)
+        return [_convert(v, item_tp, f"{key}[{i}]") for i, v in enumerate(value)]
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"'{key}' must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"'{key}' must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"'{key}' must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"'{key}' must be finite, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"'{key}' must be a string, got {value!r}")
+        return value
+    raise ConfigError(f"'{key}': unsupported type {tp}")
+
+
+def from_dict(cls: type, data: dict, prefix: str = "") -> Any:
+    """Build dataclass `cls` from a mapping, rejecting unknown keys."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            raise ConfigError(f"unknown config key '{prefix}{key}' (known: {', '.join(sorted(names))})")
+    kwargs = {k: _convert(v, hints[k], prefix + k) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def to_dict(cfg: Any) -> dict:
+    """The resolved config as plain YAML-able data."""
+    return dataclasses.asdict(cfg)
+
+
+def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
+    """Apply `a.b=c` overrides (values parsed as YAML) to a raw config mapping in place."""
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(f"override '{item}' must look like key=value")
+        path, raw = item.split("=", 1)
+        keys = path.strip().split(".")
+        node = data
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override '{path}': '{k}' is not a section")
+        node[keys[-1]] = yaml.safe_load(raw)
+    return data
+
+
+def read_yaml(path: Path) -> dict:
+    """Read a YAML mapping, turning parse errors into one-line ConfigErrors."""
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"malformed YAML in {path}: {str(e).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    return data
+
+
+def load_task_config(task: str, overrides: list[str] | None = None, **kwargs: Any) -> TaskConfig:
+    """Load a task by name (cfg/<name>.yaml) or YAML path, then apply overrides.
+
+    Args:
+        task: Task name such as "hover", or a path to a task YAML file.
+        overrides: `a.b=c` strings, applied after the file.
+        **kwargs: Top-level or dotted overrides given as Python values (`num_envs=64`).
+    """
+    path = resolve_task_path(task)
+    data = read_yaml(path)
+    apply_overrides(data, overrides)
+    for key, value in kwargs.items():
+        apply_overrides(data, [f"{key}={yaml.safe_dump(value, default_flow_style=True).strip()}"])
+    return from_dict(TaskConfig, data)
+
+
+def available_tasks() -> list[str]:
+    return sorted(p.stem for p in CFG_DIR.glob("*.yaml"))
+
+
+def resolve_task_path(task: str) -> Path:
+    p = Path(task)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.is_file():
+            raise ConfigError(f"task file not found: {task}")
+        return p
+    path = CFG_DIR / f"{task}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown task '{task}' (available: {', '.join(available_tasks())})")
+    return path
+
+
+def load_vehicle_config(name: str) -> VehicleConfig:
+    """Load warpquad/assets/<name>.yaml."""
+    path = ASSET_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown vehicle '{name}': {path} not found")
+    return from_dict(VehicleConfig, read_yaml(path), prefix="vehicle.")

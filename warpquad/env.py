@@ -1,0 +1,335 @@
+"""The rsl-rl `VecEnv`: simulator + Warp task kernels, one captured graph per env step.
+
+One `step(actions)`:
+  actions -> action buffer (shared by torch and Warp)
+  -> substeps x (controller kernel, mujoco-warp step)
+  -> task kernel (reward, termination, time-out, episode statistics)
+  -> masked reset kernel (done envs only) -> observation kernel
+all replayed as one Warp graph; the returned tensors are copies, so rsl-rl's rollout storage,
+which keeps the previous observation across the next step, is never overwritten.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+
+import numpy as np
+import torch
+import warp as wp
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from warpquad.config import ASSET_DIR, TaskConfig
+from warpquad.kernels import cartpole as cartpole_k
+from warpquad.kernels import control, reset
+from warpquad.kernels import hover as hover_k
+from warpquad.kernels import stats as stats_k
+from warpquad.sim import Simulator
+from warpquad.vehicle import load_vehicle
+
+
+def _vec3(v: list[float] | np.ndarray) -> wp.vec3:
+    return wp.vec3(float(v[0]), float(v[1]), float(v[2]))
+
+
+class WarpEnv(VecEnv):
+    """Shared machinery of warpquad envs; subclasses provide the task's kernels.
+
+    Args:
+        cfg: The resolved task configuration.
+        device: Torch device string ("cpu", "cuda", "cuda:0").
+    """
+
+    num_obs: int
+    num_actions: int
+
+    def __init__(self, cfg: TaskConfig, device: str = "cpu") -> None:
+        self.cfg = cfg
+        self.num_envs = cfg.num_envs
+        self.physics_dt = cfg.sim.physics_dt
+        self.substeps = cfg.sim.substeps
+        self.step_dt = self.physics_dt * self.substeps
+        self.max_episode_length = int(round(cfg.termination.episode_length_s / self.step_dt))
+        self.sim = Simulator(self._mjcf(), self.num_envs, device, self.physics_dt)
+        self.device = torch.device(device)
+        self.wp_device = self.sim.wp_device
+        n = self.num_envs
+
+        with wp.ScopedDevice(self.wp_device):
+            self._action = wp.zeros((n, self.num_actions), dtype=float)
+            self._obs = wp.zeros((n, self.num_obs), dtype=float)
+            self._reward = wp.zeros(n, dtype=float)
+            self._time_out = wp.zeros(n, dtype=float)
+            self._done = wp.zeros(n, dtype=float)
+            self._episode_length = wp.zeros(n, dtype=int)
+            self._episode_return = wp.zeros(n, dtype=float)
+            self._rng = wp.zeros(n, dtype=wp.uint32)
+            self._stats = wp.zeros(stats_k.NUM_STATS, dtype=float)
+            self._log = wp.zeros(stats_k.NUM_LOG, dtype=float)
+            self._alloc_task_buffers()
+            wp.launch(reset.rng_init, n, inputs=[cfg.seed], outputs=[self._rng])
+
+        # Torch views (zero-copy) of the Warp buffers.
+        self._action_t = wp.to_torch(self._action)
+        self._obs_t = wp.to_torch(self._obs)
+        self._reward_t = wp.to_torch(self._reward)
+        self._time_out_t = wp.to_torch(self._time_out)
+        self._done_t = wp.to_torch(self._done)
+        self._episode_length_t = wp.to_torch(self._episode_length)
+        self._stats_t = wp.to_torch(self._stats)
+        log_t = wp.to_torch(self._log)
+        # Running means over the episodes finished since the last `episode_stats()` call.
+        self._log_views = {f"/episode/{k}": log_t[i] for i, k in enumerate(stats_k.LOG_NAMES)}
+
+        self.reset()
+        self._step_graph = self.sim.capture(self._step_launches, use_graph=cfg.sim.use_graph)
+
+    # -- task hooks -------------------------------------------------------------------------
+
+    @abstractmethod
+    def _mjcf(self):
+        """The MJCF path or compiled MjModel."""
+
+    def _alloc_task_buffers(self) -> None:
+        """Allocate task-specific Warp buffers (inside the env's device scope)."""
+
+    @abstractmethod
+    def _launch_control(self) -> None:
+        """Launch the action -> actuation kernel (once per physics substep)."""
+
+    @abstractmethod
+    def _launch_task(self) -> None:
+        """Launch reward/termination; fills reward, time-out and done."""
+
+    @abstractmethod
+    def _launch_reset(self, reset_all: bool) -> None:
+        """Launch the masked reset kernel (done envs, or all)."""
+
+    @abstractmethod
+    def _launch_observation(self) -> None:
+        """Launch the observation kernel (after resets)."""
+
+    # -- the step ---------------------------------------------------------------------------
+
+    def _step_launches(self) -> None:
+        for _ in range(self.substeps):
+            self._launch_control()
+            self.sim.step()
+        self._launch_task()
+        self._launch_reset(False)
+        self._launch_observation()
+        wp.launch(stats_k.episode_log_means, 1, inputs=[self._stats], outputs=[self._log])
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Advance every env by one policy step (no host synchronisation)."""
+        self._action_t.copy_(actions)
+        self._step_graph()
+        extras = {"time_outs": self._time_out_t.clone(), "log": self._log_views}
+        return self._observations(), self._reward_t.clone(), self._done_t.clone(), extras
+
+    def reset(self) -> tuple[TensorDict, dict]:
+        """Reset every env."""
+        with wp.ScopedDevice(self.wp_device):
+            self._launch_reset(True)
+            self._launch_observation()
+        return self._observations(), {}
+
+    def get_observations(self) -> TensorDict:
+        return self._observations()
+
+    def _observations(self) -> TensorDict:
+        obs = self._obs_t.clone()
+        return TensorDict({"policy": obs, "critic": obs}, batch_size=[self.num_envs], device=self.device)
+
+    # -- counters and statistics -----------------------------------------------------------
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps taken in the current episode, per env (a view of the kernels' own counter)."""
+        return self._episode_length_t
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        # rsl-rl assigns this (init_at_random_ep_len): copy into the buffer the kernels read.
+        self._episode_length_t.copy_(value)
+
+    def episode_stats(self, clear: bool = True) -> dict[str, float]:
+        """Per-episode metrics over the episodes finished since the last call (one host sync)."""
+        s = self._stats_t.cpu().numpy().astype(np.float64)
+        names = stats_k.STAT_NAMES
+        v = {k: float(x) for k, x in zip(names, s)}
+        n = v["episodes"]
+        out = {
+            "episodes": n,
+            "crash_rate": v["crashes"] / n if n else math.nan,
+            "distance_to_target_mean": v["distance_mean"] / n if n else math.nan,
+            "final_distance": v["final_distance"] / v["time_outs"] if v["time_outs"] else math.nan,
+            "episode_return": v["return"] / n if n else math.nan,
+            "episode_length": v["length"] / n if n else math.nan,
+            "nan_resets": v["nan_resets"],
+        }
+        if clear:
+            self._stats_t.zero_()
+        return out
+
+
+class CartpoleEnv(WarpEnv):
+    """The recipe's stage 1: balance a pole, +1 per alive step, 1,000-step cap."""
+
+    num_obs = 4
+    num_actions = 1
+    ctrl_scale = 3.0  # the actuator's ctrlrange, as in Gymnasium's InvertedPendulum
+
+    def _mjcf(self):
+        return ASSET_DIR / "cartpole.xml"
+
+    def _launch_control(self) -> None:
+        wp.launch(control.cartpole_force, self.num_envs, inputs=[self.ctrl_scale, self._action], outputs=[self.sim.data.ctrl])
+
+    def _launch_task(self) -> None:
+        t = self.cfg.termination
+        d = self.sim.data
+        wp.launch(
+            cartpole_k.cartpole_task,
+            self.num_envs,
+            inputs=[t.cartpole_max_angle_rad, t.cartpole_max_pos, self.max_episode_length, d.qpos, d.qvel, self._action],
+            outputs=[self._episode_length, self._episode_return, self._reward, self._time_out, self._done, self._stats],
+        )
+
+    def _launch_reset(self, reset_all: bool) -> None:
+        d = self.sim.data
+        wp.launch(
+            reset.cartpole_reset,
+            self.num_envs,
+            inputs=[self.cfg.reset.cartpole_noise, reset_all, self._done],
+            outputs=[self._rng, d.qpos, d.qvel, self._episode_length, self._episode_return],
+        )
+
+    def _launch_observation(self) -> None:
+        d = self.sim.data
+        wp.launch(cartpole_k.cartpole_observation, self.num_envs, inputs=[d.qpos, d.qvel], outputs=[self._obs])
+
+
+class QuadEnv(WarpEnv):
+    """A quadcopter flown through the CTBR controller; base of the hover and race tasks."""
+
+    num_actions = 4
+
+    def __init__(self, cfg: TaskConfig, device: str = "cpu") -> None:
+        self.vehicle = load_vehicle(cfg.vehicle)
+        super().__init__(cfg, device)
+        self._motor_cmd_t = wp.to_torch(self._motor_cmd)
+
+    def _mjcf(self):
+        return self.vehicle.mjm
+
+    def _alloc_task_buffers(self) -> None:
+        self._motor_cmd = wp.zeros((self.num_envs, 4), dtype=float)
+
+    def _launch_control(self) -> None:
+        v, c = self.vehicle, self.cfg.controller
+        d = self.sim.data
+        wp.launch(
+            control.ctbr_controller,
+            self.num_envs,
+            inputs=[
+                v.body_id,
+                v.mass,
+                _vec3(v.inertia),
+                v.gravity,
+                v.arm_d,
+                v.yaw_torque_coeff,
+                v.max_thrust,
+                _vec3(c.kp),
+                wp.vec2(*c.f_des_g_range),
+                _vec3(c.rate_limit_rad_s),
+                d.qpos,
+                d.qvel,
+                self._action,
+            ],
+            outputs=[d.xfrc_applied, self._motor_cmd],
+        )
+
+    @property
+    def motor_commands(self) -> torch.Tensor:
+        """Normalized motor commands of the last substep (num_envs x 4), a view."""
+        return self._motor_cmd_t
+
+
+class HoverEnv(QuadEnv):
+    """Fly to a fixed target and stay there; 13-d state observation."""
+
+    num_obs = 13
+
+    def _alloc_task_buffers(self) -> None:
+        super()._alloc_task_buffers()
+        self._potential = wp.zeros(self.num_envs, dtype=float)
+        self._distance_sum = wp.zeros(self.num_envs, dtype=float)
+
+    @property
+    def target(self) -> np.ndarray:
+        return np.array(self.cfg.hover.target, dtype=np.float64)
+
+    def _launch_task(self) -> None:
+        r, t = self.cfg.reward, self.cfg.termination
+        d = self.sim.data
+        wp.launch(
+            hover_k.hover_task,
+            self.num_envs,
+            inputs=[
+                _vec3(self.target),
+                _vec3(t.world_low),
+                _vec3(t.world_high),
+                self.max_episode_length,
+                r.progress,
+                r.orientation,
+                r.crash,
+                r.alive,
+                d.qpos,
+                d.qvel,
+                self._action,
+            ],
+            outputs=[
+                self._potential,
+                self._episode_length,
+                self._episode_return,
+                self._distance_sum,
+                self._reward,
+                self._time_out,
+                self._done,
+                self._stats,
+            ],
+        )
+
+    def _launch_reset(self, reset_all: bool) -> None:
+        rc = self.cfg.reset
+        d = self.sim.data
+        wp.launch(
+            reset.hover_reset,
+            self.num_envs,
+            inputs=[
+                _vec3(rc.pos_low),
+                _vec3(rc.pos_high),
+                rc.max_tilt_rad,
+                rc.max_yaw_rad,
+                rc.max_lin_vel,
+                rc.max_ang_vel,
+                _vec3(self.target),
+                reset_all,
+                self._done,
+            ],
+            outputs=[
+                self._rng,
+                d.qpos,
+                d.qvel,
+                self._potential,
+                self._episode_length,
+                self._episode_return,
+                self._distance_sum,
+            ],
+        )
+
+    def _launch_observation(self) -> None:
+        d = self.sim.data
+        wp.launch(hover_k.hover_observation, self.num_envs, inputs=[d.qpos, d.qvel], outputs=[self._obs])

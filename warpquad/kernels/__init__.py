@@ -1,0 +1,1 @@
+"""Warp kernels of warpquad: the controller, the task kernels and the masked resets."""

@@ -1,0 +1,90 @@
+"""Hover task: observation, reward and termination, one thread per env.
+
+Reward (recipe): progress on the potential -|p - target|, orientation -0.2 |q_xyz|,
+crash -5 on a terminating crash, alive +0.1 on every non-terminal step.
+"""
+
+import warp as wp
+
+from warpquad.kernels.math import in_box, is_finite_row, potential
+from warpquad.kernels.stats import record_episode
+
+
+@wp.kernel
+def hover_task(
+    # Model:
+    target: wp.vec3,
+    world_low: wp.vec3,
+    world_high: wp.vec3,
+    max_episode_steps: int,
+    w_progress: float,
+    w_orientation: float,
+    r_crash: float,
+    r_alive: float,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    action_in: wp.array2d(dtype=float),
+    # Task state (in and out):
+    potential_io: wp.array(dtype=float),
+    episode_length_io: wp.array(dtype=int),
+    episode_return_io: wp.array(dtype=float),
+    distance_sum_io: wp.array(dtype=float),
+    # Data out:
+    reward_out: wp.array(dtype=float),
+    time_out_out: wp.array(dtype=float),
+    done_out: wp.array(dtype=float),
+    stats_out: wp.array(dtype=float),
+):
+    worldid = wp.tid()
+
+    finite = is_finite_row(qpos_in, worldid) and is_finite_row(qvel_in, worldid) and is_finite_row(action_in, worldid)
+    steps = episode_length_io[worldid] + 1
+
+    reward = float(0.0)
+    dist = float(0.0)
+    crashed = not finite
+    if finite:
+        pos = wp.vec3(qpos_in[worldid, 0], qpos_in[worldid, 1], qpos_in[worldid, 2])
+        phi = potential(pos, target)
+        dist = -phi
+        progress = phi - potential_io[worldid]
+        potential_io[worldid] = phi
+        q_xyz = wp.vec3(qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
+        reward = w_progress * progress + w_orientation * wp.length(q_xyz)
+        crashed = not in_box(pos, world_low, world_high)
+
+    time_out = (not crashed) and steps >= max_episode_steps
+    if crashed:
+        reward += r_crash
+    else:
+        reward += r_alive
+
+    ep_return = episode_return_io[worldid] + reward
+    dist_sum = distance_sum_io[worldid] + dist
+    episode_length_io[worldid] = steps
+    episode_return_io[worldid] = ep_return
+    distance_sum_io[worldid] = dist_sum
+
+    reward_out[worldid] = reward
+    time_out_out[worldid] = wp.where(time_out, 1.0, 0.0)
+    done = crashed or time_out
+    done_out[worldid] = wp.where(done, 1.0, 0.0)
+    if done:
+        record_episode(stats_out, crashed, time_out, dist_sum / float(steps), dist, ep_return, steps, not finite)
+
+
+@wp.kernel
+def hover_observation(
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    # Data out:
+    obs_out: wp.array2d(dtype=float),
+):
+    """13-d state: position, quaternion w,x,y,z, world linear velocity, body angular velocity."""
+    worldid = wp.tid()
+    for i in range(7):
+        obs_out[worldid, i] = qpos_in[worldid, i]
+    for i in range(6):
+        obs_out[worldid, 7 + i] = qvel_in[worldid, i]

@@ -1,0 +1,35 @@
+"""Task name -> YAML -> env: `make_env` is the public entry point."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from warpquad.config import TaskConfig, load_task_config
+from warpquad.env import CartpoleEnv, HoverEnv, WarpEnv
+
+ENV_CLASSES: dict[str, type[WarpEnv]] = {"cartpole": CartpoleEnv, "hover": HoverEnv}
+
+
+def env_from_config(cfg: TaskConfig, device: str = "cpu") -> WarpEnv:
+    """Build the env of a resolved task config."""
+    return ENV_CLASSES[cfg.task](cfg, device)
+
+
+def make_env(task: str, num_envs: int | None = None, device: str = "cpu", **overrides: Any) -> WarpEnv:
+    """Create the VecEnv of a task.
+
+    Args:
+        task: Task name ("cartpole", "hover", ...) or a path to a task YAML file.
+        num_envs: Number of parallel envs; None keeps the YAML's value.
+        device: "cpu" or "cuda[:N]".
+        **overrides: Config overrides, dotted keys spelled with "__" (`sim__substeps=2`) or
+            top-level keys (`seed=3`).
+
+    Returns:
+        The env, an rsl-rl `VecEnv` exposing `step_dt` and `physics_dt` (s).
+    """
+    kwargs = {k.replace("__", "."): v for k, v in overrides.items()}
+    if num_envs is not None:
+        kwargs["num_envs"] = num_envs
+    cfg = load_task_config(task, **kwargs)
+    return env_from_config(cfg, device)
