@@ -29,3 +29,4 @@ runner:
   num_steps_per_env: 512
   max_iterations: 12
   save_interval: 6
+  goal_episode_length: 950

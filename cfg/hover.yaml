@@ -42,3 +42,5 @@ runner:
   num_steps_per_env: 24
   max_iterations: 100
   save_interval: 25
+  goal_crash_rate: 0.01
+  goal_final_distance: 0.10

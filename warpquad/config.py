@@ -162,6 +162,8 @@ class PPOConfig:
     """Entropy bonus weight."""
     max_grad_norm: float = 1.0
     """Gradient norm clip."""
+    use_clipped_value_loss: bool = True
+    """Clip value updates to +-clip_param (slows critics whose returns are large, e.g. +1 per step)."""
 
 
 @dataclass
@@ -176,6 +178,8 @@ class PolicyConfig:
     """Activation function name understood by rsl-rl."""
     init_std: float = 1.0
     """Initial action standard deviation (normalized action units)."""
+    std_type: Literal["scalar", "log"] = "scalar"
+    """Parameterize the learnable std directly ('scalar') or as log-std ('log', multiplicative steps)."""
     obs_normalization: bool = True
     """Running mean/std normalization of observations (saved with the policy)."""
 
@@ -192,6 +196,14 @@ class RunnerConfig:
     """Write a checkpoint every this many iterations (plus on Ctrl-C and at the end)."""
     torch_threads: int = 0
     """torch.set_num_threads for the update; 0 keeps torch's default."""
+    goal_crash_rate: float | None = None
+    """Goal: an iteration's crash_rate at or below this (None: no condition)."""
+    goal_final_distance: float | None = None
+    """Goal: an iteration's final_distance (m, at time-outs) at or below this."""
+    goal_episode_length: float | None = None
+    """Goal: an iteration's mean episode length (steps) at or above this."""
+    stop_at_goal: bool = False
+    """Stop training at the first iteration that meets every goal condition."""
 
 
 @dataclass

@@ -84,6 +84,12 @@ class WarpEnv(VecEnv):
 
         self.reset()
         self._step_graph = self.sim.capture(self._step_launches, use_graph=cfg.sim.use_graph)
+        # Capturing ran the step (a warm-up to load modules, and on the CPU the capture itself):
+        # start from fresh episodes with the RNG re-seeded, so a seed fully determines a run.
+        with wp.ScopedDevice(self.wp_device):
+            wp.launch(reset.rng_init, n, inputs=[cfg.seed], outputs=[self._rng])
+        self._stats_t.zero_()
+        self.reset()
 
     # -- task hooks -------------------------------------------------------------------------
 

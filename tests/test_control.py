@@ -1,0 +1,110 @@
+"""CTBR controller kernel: NumPy reference, mixer signs, hover hold."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import warp as wp
+
+from tests.reference import ctbr, random_unit_quats
+from warpquad.config import ControllerConfig
+
+
+def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray):
+    from warpquad.kernels.control import ctbr_controller
+
+    n = qpos.shape[0]
+    xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device="cpu")
+    motor = wp.zeros((n, 4), dtype=float, device="cpu")
+    wp.launch(
+        ctbr_controller,
+        n,
+        inputs=[
+            vehicle.body_id,
+            vehicle.mass,
+            wp.vec3(*vehicle.inertia),
+            vehicle.gravity,
+            vehicle.arm_d,
+            vehicle.yaw_torque_coeff,
+            vehicle.max_thrust,
+            wp.vec3(*ctrl.kp),
+            wp.vec2(*ctrl.f_des_g_range),
+            wp.vec3(*ctrl.rate_limit_rad_s),
+            wp.array(qpos.astype(np.float32), device="cpu"),
+            wp.array(qvel.astype(np.float32), device="cpu"),
+            wp.array(action.astype(np.float32), device="cpu"),
+        ],
+        outputs=[xfrc, motor],
+        device="cpu",
+    )
+    return xfrc.numpy()[:, vehicle.body_id], motor.numpy()
+
+
+def test_controller_matches_numpy(cf2):
+    rng = np.random.default_rng(0)
+    n = 256
+    ctrl = ControllerConfig()
+    qpos = np.concatenate([rng.uniform(-2, 2, (n, 3)), random_unit_quats(rng, n)], axis=1)
+    qvel = rng.uniform(-5, 5, (n, 6))
+    action = rng.uniform(-1.3, 1.3, (n, 4))  # beyond [-1, 1] too: the controller clips
+    xfrc, motor = _run_controller(cf2, ctrl, qpos, qvel, action)
+    for i in range(n):
+        cmd, force, torque = ctbr(cf2, ctrl, qpos[i], qvel[i], action[i])
+        np.testing.assert_allclose(motor[i], cmd, atol=2e-5)
+        np.testing.assert_allclose(xfrc[i, :3], force, atol=1e-5)
+        np.testing.assert_allclose(xfrc[i, 3:], torque, atol=1e-7)
+    # Some motors saturate at both ends, so the clipping path is exercised.
+    assert (motor == 0).any() and (motor == 1).any()
+
+
+def test_controller_nonfinite_action_is_safe(cf2):
+    qpos = np.array([[0, 0, 1, 1, 0, 0, 0]], dtype=float)
+    qvel = np.zeros((1, 6))
+    xfrc, motor = _run_controller(cf2, ControllerConfig(), qpos, qvel, np.array([[np.nan, 0, 0, 0]]))
+    assert np.isfinite(xfrc).all() and np.isfinite(motor).all()
+
+
+def _one_physics_step(env, action: list[float]) -> np.ndarray:
+    """Level, at rest, one controller + physics substep: returns the new body rates."""
+    env.reset()
+    env.sim.qpos[:, :3] = torch.tensor([0.0, 0.0, 1.0])
+    env.sim.qpos[:, 3:7] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    env.sim.qvel.zero_()
+    env._action_t[:] = torch.tensor(action)
+    with wp.ScopedDevice("cpu"):
+        env._launch_control()
+        env.sim.step()
+    return env.sim.qvel[0, 3:6].numpy().copy()
+
+
+def test_positive_rate_commands_accelerate_positively(hover_env):
+    for axis in range(3):
+        action = [0.0, 0.0, 0.0, 0.0]
+        action[1 + axis] = 0.5
+        w = _one_physics_step(hover_env, action)
+        assert w[axis] > 1e-3, f"axis {axis}: {w}"
+        others = [w[j] for j in range(3) if j != axis]
+        assert max(abs(x) for x in others) < 1e-3 * abs(w[axis]) + 1e-6
+        # And the opposite command the opposite way.
+        action[1 + axis] = -0.5
+        assert _one_physics_step(hover_env, action)[axis] < -1e-3
+
+
+def test_hover_thrust_holds_altitude(hover_env):
+    """f_des = 1 g with zero rates from rest: drift < 1 cm over 1 s."""
+    env = hover_env
+    env.reset()
+    env.sim.qpos[:, :3] = torch.tensor([0.0, 0.0, 1.0])
+    env.sim.qpos[:, 3:7] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    env.sim.qvel.zero_()
+    lo, hi = env.cfg.controller.f_des_g_range
+    a_thrust = 2.0 * (1.0 - lo) / (hi - lo) - 1.0
+    env._action_t[:] = torch.tensor([a_thrust, 0.0, 0.0, 0.0])
+    start = env.sim.qpos[:, :3].clone()
+    with wp.ScopedDevice("cpu"):
+        for _ in range(int(round(1.0 / env.physics_dt))):
+            env._launch_control()
+            env.sim.step()
+    drift = (env.sim.qpos[:, :3] - start).norm(dim=1).max().item()
+    assert drift < 0.01, drift
+    np.testing.assert_allclose(env.motor_commands[0].numpy(), env.vehicle.hover_motor_cmd, rtol=1e-4)

@@ -1,0 +1,35 @@
+"""Helpers shared by train.py and play.py: device choice and one-line errors."""
+
+from __future__ import annotations
+
+import os
+import sys
+import traceback
+
+from warpquad.config import ConfigError
+
+
+def pick_device(requested: str | None) -> str:
+    """Default to cuda when a GPU is usable, else cpu; refuse cuda without a GPU."""
+    import torch
+    import warp as wp
+
+    wp.config.quiet = True
+    if requested is None:
+        return "cuda" if torch.cuda.is_available() and wp.is_cuda_available() else "cpu"
+    from warpquad.sim import warp_device
+
+    warp_device(requested)  # raises a clear error for cuda without a GPU
+    return requested
+
+
+def fail(e: BaseException) -> int:
+    """Print one line for expected errors (bad input), a traceback for bugs; return exit code 2 or 1."""
+    from warpquad.training import CheckpointError
+
+    if isinstance(e, (ConfigError, CheckpointError, RuntimeError, ValueError, FileNotFoundError)):
+        print(f"error: {e}", file=sys.stderr)
+        if os.environ.get("WARPQUAD_DEBUG"):
+            traceback.print_exc()
+        return 2
+    raise e
