@@ -19,12 +19,19 @@ ppo:
   num_learning_epochs: 5
   num_mini_batches: 64
   entropy_coef: 0.0
+  # The critic's targets reach ~100 (+1 per step, gamma 0.99): clipping value updates to
+  # +-0.2 per iteration holds it back. Ablations in BENCHMARKS.md.
+  use_clipped_value_loss: false
   gamma: 0.99
   lam: 0.95
 policy:
   actor_hidden_dims: [64, 64]
   critic_hidden_dims: [64, 64]
-  init_std: 1.0
+  # Balancing needs |action| ~ 0.05: starting at std 1 spends most of the budget on shrinking it.
+  init_std: 0.3
+  # rsl-rl updates the normaliser after the first PPO update; on obs of scale 0.01 that rescales
+  # the inputs the freshly trained policy sees by ~100x. Raw obs learn 10x faster here.
+  obs_normalization: false
 runner:
   num_steps_per_env: 512
   max_iterations: 12

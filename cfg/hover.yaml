@@ -37,7 +37,10 @@ ppo:
 policy:
   actor_hidden_dims: [64, 64]
   critic_hidden_dims: [64, 64]
-  init_std: 1.0
+  # Ablations (BENCHMARKS.md): std 1.0 -> 0.13 m at 9.8M steps; 0.5 reaches 0.10 m by ~6M.
+  init_std: 0.5
+  # Hover observations are O(1) already; rsl-rl's normaliser only starts after the first update.
+  obs_normalization: false
 runner:
   num_steps_per_env: 24
   max_iterations: 100

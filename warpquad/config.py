@@ -202,6 +202,8 @@ class RunnerConfig:
     """Goal: an iteration's final_distance (m, at time-outs) at or below this."""
     goal_episode_length: float | None = None
     """Goal: an iteration's mean episode length (steps) at or above this."""
+    goal_window: int = 3
+    """Goal metrics are averaged over this many last iterations."""
     stop_at_goal: bool = False
     """Stop training at the first iteration that meets every goal condition."""
 

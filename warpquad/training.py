@@ -108,16 +108,25 @@ def run_config(run_dir: Path) -> TaskConfig:
         return from_dict(TaskConfig, yaml.safe_load(f))
 
 
-def goal_reached(cfg: TaskConfig, m: dict[str, float]) -> bool:
-    """Whether an iteration's metrics meet the task's goal (runner.goal_*)."""
+def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
+    """Whether the last iterations' metrics meet the task's goal (runner.goal_*).
+
+    Each metric is averaged over the iterations in `window` that measured it, so one lucky
+    iteration (few episodes finished) does not count as reaching the goal.
+    """
     r = cfg.runner
+
+    def mean(key: str) -> float:
+        vals = [m[key] for m in window if math.isfinite(m.get(key, math.nan))]
+        return sum(vals) / len(vals) if len(vals) == len(window) or len(vals) >= 2 else math.nan
+
     checks = []
     if r.goal_crash_rate is not None:
-        checks.append(m.get("crash_rate", math.nan) <= r.goal_crash_rate)
+        checks.append(mean("crash_rate") <= r.goal_crash_rate)
     if r.goal_final_distance is not None:
-        checks.append(m.get("final_distance", math.nan) <= r.goal_final_distance)
+        checks.append(mean("final_distance") <= r.goal_final_distance)
     if r.goal_episode_length is not None:
-        checks.append(m.get("episode_length", math.nan) >= r.goal_episode_length)
+        checks.append(mean("episode_length") >= r.goal_episode_length)
     return bool(checks) and all(checks)
 
 
@@ -198,10 +207,8 @@ class Trainer:
 
     def learn(self, num_iterations: int | None = None) -> dict:
         """Train; returns the summary (also written to summary.json)."""
-        from torch.utils.tensorboard import SummaryWriter
-
         n_iter = self.cfg.runner.max_iterations if num_iterations is None else num_iterations
-        self.writer = SummaryWriter(log_dir=str(self.run_dir), flush_secs=10)
+        self.writer = _summary_writer(self.run_dir)
         steps_per_iter = self.cfg.runner.num_steps_per_env * self.env.num_envs
         first = self.iteration
         last = first + n_iter
@@ -242,7 +249,7 @@ class Trainer:
                 )
                 self.history.append(metrics)
                 self._log(metrics, last, time.perf_counter() - t_run, it - first + 1)
-                if self.goal is None and goal_reached(self.cfg, metrics):
+                if self.goal is None and goal_reached(self.cfg, self.history[-self.cfg.runner.goal_window :]):
                     self.goal = {"iteration": it, "env_steps": self.env_steps, "wall_s": self.wall_s}
                     if self.cfg.runner.stop_at_goal:
                         break
@@ -252,13 +259,14 @@ class Trainer:
             interrupted = True
             print(f"\ninterrupted: saving {self.run_dir / f'model_{self.iteration}.pt'}")
         path = self.save()
-        self.writer.close()
+        if self.writer:
+            self.writer.close()
         summary = self.write_summary(path, interrupted)
         return summary
 
     def _log(self, m: dict, last_it: int, elapsed: float, done_iters: int) -> None:
         for k, v in m.items():
-            if isinstance(v, float) and math.isfinite(v) and k not in ("wall_s", "env_steps"):
+            if self.writer and isinstance(v, float) and math.isfinite(v) and k not in ("wall_s", "env_steps"):
                 self.writer.add_scalar(f"train/{k}", v, m["env_steps"])
         if self.quiet:
             return
@@ -305,6 +313,16 @@ class Trainer:
         return summary
 
 
+def _summary_writer(run_dir: Path):
+    """TensorBoard writer, or None (with a warning) where tensorboard is not installed."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        print("warning: tensorboard is not installed; no TensorBoard logs for this run")
+        return None
+    return SummaryWriter(log_dir=str(run_dir), flush_secs=10)
+
+
 def _finite(obj: Any) -> Any:
     """JSON has no NaN: replace non-finite floats by None."""
     if isinstance(obj, dict):
@@ -323,8 +341,11 @@ def describe_device(device: str) -> str:
 
 def plot_curves(history: list[dict], path: Path, title: str = "") -> None:
     """Training curves against env steps, like the recipe's figures."""
-    import matplotlib
-
+    try:
+        import matplotlib
+    except ImportError:
+        print("warning: matplotlib is not installed; no curves.png")
+        return
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

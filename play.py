@@ -1,0 +1,68 @@
+"""Roll out a trained warpquad policy deterministically and record it with Rerun.
+
+    python play.py --checkpoint runs/hover/<run>/model_99.pt --rrd hover.rrd
+    python play.py --checkpoint runs/hover/<run>/model_99.pt --export
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from warpquad.cli import fail, pick_device
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--checkpoint", required=True, help="model_<it>.pt of a run")
+    p.add_argument("--steps", type=int, default=1200, help="policy steps to roll out (1200 = 24 s at 50 Hz)")
+    p.add_argument("--num-envs", type=int, default=1, help="parallel rollouts (env 0 is recorded)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--rrd", default=None, help="write the Rerun recording to this file")
+    out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    p.add_argument("--export", action="store_true", help="write ONNX and TorchScript policies into the run directory")
+    p.add_argument("--json", default=None, help="also write the metrics to this JSON file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override for the rollout, e.g. --set hover.target_index=1")
+    args = p.parse_args(argv)
+    try:
+        from warpquad.playback import export, load_policy, rollout
+
+        device = pick_device(args.device)
+        lp = load_policy(args.checkpoint, args.num_envs, device, args.overrides)
+        if args.export:
+            for path in export(lp):
+                print(f"exported {path}")
+        recorder = None
+        if args.rrd or args.spawn:
+            from warpquad.viz import RerunRecorder
+
+            recorder = RerunRecorder(args.rrd, args.spawn, lp.env.step_dt)
+        result = rollout(lp, args.steps, recorder)
+        if recorder is not None:
+            recorder.close()
+    except Exception as e:  # noqa: BLE001
+        return fail(e)
+    ep = result.episodes
+    metrics = {
+        "task": lp.cfg.task,
+        "steps": result.steps,
+        "seconds": result.steps * lp.env.step_dt,
+        "episodes_finished": ep["episodes"],
+        "crashed": result.crashed,
+        **{k: ep[k] for k in ("crash_rate", "distance_to_target_mean", "final_distance", "episode_length")},
+    }
+    for k, v in metrics.items():
+        print(f"{k:>26}: {v}")
+    if args.rrd:
+        print(f"recording: {args.rrd}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(metrics, indent=2, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
