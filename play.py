@@ -1,7 +1,7 @@
 """Roll out a trained warpquad policy deterministically and record it with Rerun.
 
-    python play.py --checkpoint runs/hover/<run>/model_99.pt --rrd hover.rrd
-    python play.py --checkpoint runs/hover/<run>/model_99.pt --export
+python play.py --checkpoint runs/hover/<run>/model_99.pt --rrd hover.rrd
+python play.py --checkpoint runs/hover/<run>/model_99.pt --export
 """
 
 from __future__ import annotations
@@ -25,8 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
     p.add_argument("--export", action="store_true", help="write ONNX and TorchScript policies into the run directory")
     p.add_argument("--json", default=None, help="also write the metrics to this JSON file")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override for the rollout, e.g. --set hover.target_index=1")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for the rollout, e.g. --set hover.target_index=1",
+    )
     args = p.parse_args(argv)
     try:
         from warpquad.playback import export, load_policy, rollout

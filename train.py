@@ -1,8 +1,8 @@
 """Train a warpquad task with rsl-rl PPO.
 
-    python train.py --task hover
-    python train.py --task cartpole --device cpu --set ppo.learning_rate=1e-3
-    python train.py --resume runs/hover/2026-12-14_10-00-00
+python train.py --task hover
+python train.py --task cartpole --device cpu --set ppo.learning_rate=1e-3
+python train.py --resume runs/hover/2026-12-14_10-00-00
 """
 
 from __future__ import annotations
@@ -24,19 +24,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-dir", default="runs", help="runs are written to LOG_DIR/<task>/<timestamp>/")
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue")
     p.add_argument("--init-from", default=None, help="checkpoint whose policy warm-starts this run")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override, e.g. --set ppo.learning_rate=3e-4 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override, e.g. --set ppo.learning_rate=3e-4 (repeatable)",
+    )
     p.add_argument("--no-graph", action="store_true", help="launch kernels eagerly instead of replaying a graph")
     args = p.parse_args(argv)
 
     try:
-        from warpquad.config import load_task_config
+        from warpquad.config import TaskConfig, apply_overrides, from_dict, load_task_config, to_dict
         from warpquad.training import Trainer, latest_checkpoint, new_run_dir, run_config
 
         device = pick_device(args.device)
         overrides = list(args.overrides)
-        for key, value in (("num_envs", args.num_envs), ("runner.max_iterations", args.max_iterations),
-                           ("seed", args.seed)):
+        for key, value in (
+            ("num_envs", args.num_envs),
+            ("runner.max_iterations", args.max_iterations),
+            ("seed", args.seed),
+        ):
             if value is not None:
                 overrides.append(f"{key}={value}")
         if args.no_graph:
@@ -47,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
             resume = Path(args.resume)
             run_dir = resume if resume.is_dir() else resume.parent
             resume = latest_checkpoint(run_dir) if resume.is_dir() else resume
-            from warpquad.config import apply_overrides, from_dict, to_dict, TaskConfig  # noqa: F401
+
             cfg = from_dict(TaskConfig, apply_overrides(to_dict(run_config(run_dir)), overrides))
         else:
             cfg = load_task_config(args.task, overrides)
@@ -59,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - every error ends as one clear line
         return fail(e)
     fm = summary["final_metrics"]
-    print(f"done: {summary['env_steps']} env steps in {summary['wall_clock_s']:.1f}s, final {fm}, goal {summary['goal']}")
+    print(
+        f"done: {summary['env_steps']} env steps in {summary['wall_clock_s']:.1f}s, final {fm}, goal {summary['goal']}"
+    )
     print(f"summary: {run_dir / 'summary.json'}  curves: {run_dir / 'curves.png'}")
     return 0
 

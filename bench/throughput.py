@@ -84,15 +84,24 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
-    name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({torch.get_num_threads()} threads)"
-    print(f"task {args.task}, device {args.device} [{name}], warp {wp.__version__}, mujoco-warp "
-          f"{getattr(mjw, '__version__', '4.x')}, medians of {args.repeats} x {args.iters} steps")
-    print(f"{'num_envs':>9} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | {'physics steps/s':>15} | env/raw time")
+    name = (
+        torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({torch.get_num_threads()} threads)"
+    )
+    print(
+        f"task {args.task}, device {args.device} [{name}], warp {wp.__version__}, mujoco-warp "
+        f"{getattr(mjw, '__version__', '4.x')}, medians of {args.repeats} x {args.iters} steps"
+    )
+    print(
+        f"{'num_envs':>9} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | {'physics steps/s':>15} | env/raw time"
+    )
     for n in args.num_envs:
         r = bench(args.task, args.device, n, args.iters, args.repeats)
         r["device_name"] = name
-        print(f"{n:>9} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
-              f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:.3f}x", flush=True)
+        print(
+            f"{n:>9} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
+            f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:.3f}x",
+            flush=True,
+        )
         if args.json:
             with open(args.json, "a") as f:
                 f.write(json.dumps(r) + "\n")

@@ -35,7 +35,9 @@ def test_trajectories_match_mujoco_c(cf2):
         qpos_w = sim.qpos.numpy().astype(np.float64)
         for i, d in enumerate(datas):
             d.xfrc_applied[cf2.body_id] = wrench_from_motors(cf2, d.qpos, cmd[i])
-            xfrc_t[i, cf2.body_id] = wp.to_torch(wp.array(wrench_from_motors(cf2, qpos_w[i], cmd[i]).astype(np.float32)))
+            xfrc_t[i, cf2.body_id] = wp.to_torch(
+                wp.array(wrench_from_motors(cf2, qpos_w[i], cmd[i]).astype(np.float32))
+            )
             mujoco.mj_step(mjm, d)
         sim.step()
         ref = np.stack([d.qpos for d in datas])

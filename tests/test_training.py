@@ -32,8 +32,13 @@ def test_hover_crash_rate_falls(tmp_path):
     """Stage 2: crash_rate starts near 1 and falls below 0.5 within a CI budget."""
     cfg = load_task_config(
         "hover",
-        ["num_envs=2048", "runner.max_iterations=60", "runner.stop_at_goal=true", "runner.goal_crash_rate=0.3",
-         "runner.goal_final_distance=null"],
+        [
+            "num_envs=2048",
+            "runner.max_iterations=60",
+            "runner.stop_at_goal=true",
+            "runner.goal_crash_rate=0.3",
+            "runner.goal_final_distance=null",
+        ],
     )
     trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
     trainer.learn()

@@ -95,7 +95,8 @@ class ResetConfig:
 
     def __post_init__(self) -> None:
         _require(len(self.pos_low) == 3 and len(self.pos_high) == 3, "reset.pos_low/pos_high", "need 3 values")
-        _require(all(lo <= hi for lo, hi in zip(self.pos_low, self.pos_high)), "reset.pos_low", "must be <= pos_high")
+        ordered = all(lo <= hi for lo, hi in zip(self.pos_low, self.pos_high, strict=True))
+        _require(ordered, "reset.pos_low", "must be <= pos_high")
 
 
 @dataclass
@@ -129,7 +130,9 @@ class HoverConfig:
 
     def __post_init__(self) -> None:
         _require(all(len(t) == 3 for t in self.targets), "hover.targets", "each target needs 3 values")
-        _require(0 <= self.target_index < len(self.targets), "hover.target_index", f"must be in [0, {len(self.targets)})")
+        _require(
+            0 <= self.target_index < len(self.targets), "hover.target_index", f"must be in [0, {len(self.targets)})"
+        )
 
     @property
     def target(self) -> list[float]:

@@ -164,7 +164,7 @@ class WarpEnv(VecEnv):
         """Per-episode metrics over the episodes finished since the last call (one host sync)."""
         s = self._stats_t.cpu().numpy().astype(np.float64)
         names = stats_k.STAT_NAMES
-        v = {k: float(x) for k, x in zip(names, s)}
+        v = {k: float(x) for k, x in zip(names, s, strict=True)}
         n = v["episodes"]
         out = {
             "episodes": n,
@@ -191,7 +191,9 @@ class CartpoleEnv(WarpEnv):
         return ASSET_DIR / "cartpole.xml"
 
     def _launch_control(self) -> None:
-        wp.launch(control.cartpole_force, self.num_envs, inputs=[self.ctrl_scale, self._action], outputs=[self.sim.data.ctrl])
+        wp.launch(
+            control.cartpole_force, self.num_envs, inputs=[self.ctrl_scale, self._action], outputs=[self.sim.data.ctrl]
+        )
 
     def _launch_task(self) -> None:
         t = self.cfg.termination
@@ -199,7 +201,14 @@ class CartpoleEnv(WarpEnv):
         wp.launch(
             cartpole_k.cartpole_task,
             self.num_envs,
-            inputs=[t.cartpole_max_angle_rad, t.cartpole_max_pos, self.max_episode_length, d.qpos, d.qvel, self._action],
+            inputs=[
+                t.cartpole_max_angle_rad,
+                t.cartpole_max_pos,
+                self.max_episode_length,
+                d.qpos,
+                d.qvel,
+                self._action,
+            ],
             outputs=[self._episode_length, self._episode_return, self._reward, self._time_out, self._done, self._stats],
         )
 

@@ -59,7 +59,11 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "hidden_dims": list(pol.actor_hidden_dims),
             "activation": pol.activation,
             "obs_normalization": pol.obs_normalization,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": pol.init_std, "std_type": pol.std_type},
+            "distribution_cfg": {
+                "class_name": "GaussianDistribution",
+                "init_std": pol.init_std,
+                "std_type": pol.std_type,
+            },
         },
         "critic": {
             "class_name": "MLPModel",
@@ -85,7 +89,9 @@ def load_checkpoint(path: str | Path) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:  # torch raises many types for truncated or foreign files
-        raise CheckpointError(f"could not read checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}") from None
+        raise CheckpointError(
+            f"could not read checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}"
+        ) from None
     if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
         raise CheckpointError(f"{path} is not a warpquad checkpoint (no actor_state_dict)")
     return ckpt
@@ -157,7 +163,7 @@ class Trainer:
         self.env: WarpEnv = env_from_config(self.cfg, self.device)
         self.runner = OnPolicyRunner(self.env, rsl_rl_train_cfg(self.cfg), log_dir=None, device=self.device)
         self.alg = self.runner.alg
-        self.iteration = 0
+        self.iteration = 0  # completed iterations = index of the next one
         self.env_steps = 0
         self.wall_s = 0.0
         self.goal: dict | None = None
@@ -190,10 +196,11 @@ class Trainer:
 
     def save(self, name: str | None = None) -> Path:
         """Write model_<it>.pt (or `name`) atomically; returns its path."""
-        path = self.run_dir / (name or f"model_{self.iteration}.pt")
+        last = max(self.iteration - 1, 0)
+        path = self.run_dir / (name or f"model_{last}.pt")
         state = self.alg.save()
         state.update(
-            iter=self.iteration,
+            iter=self.iteration - 1,
             env_steps=self.env_steps,
             wall_s=self.wall_s,
             history=self.history,
@@ -206,8 +213,9 @@ class Trainer:
     # -- the loop --------------------------------------------------------------------------
 
     def learn(self, num_iterations: int | None = None) -> dict:
-        """Train; returns the summary (also written to summary.json)."""
-        n_iter = self.cfg.runner.max_iterations if num_iterations is None else num_iterations
+        """Train for `num_iterations` (default: up to runner.max_iterations); returns the summary."""
+        # runner.max_iterations is the run's total: a resumed run does what is left of it.
+        n_iter = self.cfg.runner.max_iterations - self.iteration if num_iterations is None else num_iterations
         self.writer = _summary_writer(self.run_dir)
         steps_per_iter = self.cfg.runner.num_steps_per_env * self.env.num_envs
         first = self.iteration
@@ -233,7 +241,7 @@ class Trainer:
                     self.alg.compute_returns(obs)
                 losses = self.alg.update()
                 t2 = time.perf_counter()
-                self.iteration = it
+                self.iteration = it + 1
                 self.env_steps += steps_per_iter
                 self.wall_s += t2 - t0
                 metrics = self.env.episode_stats(clear=True)
@@ -257,7 +265,9 @@ class Trainer:
                     self.save()
         except KeyboardInterrupt:
             interrupted = True
-            print(f"\ninterrupted: saving {self.run_dir / f'model_{self.iteration}.pt'}")
+            print("\ninterrupted: saving a checkpoint")
+        if n_iter <= 0 and not interrupted:
+            print(f"nothing to do: {self.iteration} of {self.cfg.runner.max_iterations} iterations already done")
         path = self.save()
         if self.writer:
             self.writer.close()
@@ -298,7 +308,7 @@ class Trainer:
             "task": self.cfg.task,
             "device": describe_device(self.device),
             "num_envs": self.env.num_envs,
-            "iterations": self.iteration + 1,
+            "iterations": self.iteration,
             "env_steps": self.env_steps,
             "wall_clock_s": round(self.wall_s, 2),
             "final_metrics": {k: last.get(k) for k in keys},
@@ -359,7 +369,7 @@ def plot_curves(history: list[dict], path: Path, title: str = "") -> None:
         ("episode_return", "episode return"),
     ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
-    for ax, (key, label) in zip(axes, panels):
+    for ax, (key, label) in zip(axes, panels, strict=True):
         ax.plot(steps, [h.get(key, math.nan) for h in history])
         if key == "distance_to_target_mean":
             ax.plot(steps, [h.get("final_distance", math.nan) for h in history], label="final_distance")
@@ -375,4 +385,3 @@ def plot_curves(history: list[dict], path: Path, title: str = "") -> None:
 
 def new_run_dir(log_dir: str | Path, task_name: str) -> Path:
     return Path(log_dir) / task_name / datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-

@@ -29,19 +29,30 @@ class RerunRecorder:
 
     def log_world_box(self, low: list[float], high: list[float]) -> None:
         lo, hi = np.array(low), np.array(high)
-        self.rec.log("world/box", rr.Boxes3D(centers=[(lo + hi) / 2], half_sizes=[(hi - lo) / 2], colors=[(120, 120, 120)]),
-                     static=True)
+        self.rec.log(
+            "world/box",
+            rr.Boxes3D(centers=[(lo + hi) / 2], half_sizes=[(hi - lo) / 2], colors=[(120, 120, 120)]),
+            static=True,
+        )
 
     def log_target(self, target: np.ndarray) -> None:
         self.rec.log("world/target", rr.Points3D([target], radii=0.05, colors=[(255, 60, 60)]))
 
-    def log_step(self, step: int, pos: np.ndarray, quat_wxyz: np.ndarray, action: np.ndarray,
-                 motor_cmd: np.ndarray | None, reward: float) -> None:
+    def log_step(
+        self,
+        step: int,
+        pos: np.ndarray,
+        quat_wxyz: np.ndarray,
+        action: np.ndarray,
+        motor_cmd: np.ndarray | None,
+        reward: float,
+    ) -> None:
         self.rec.set_time("time", duration=step * self.step_dt)
         w, x, y, z = (float(v) for v in quat_wxyz)
         self.rec.log("world/vehicle", rr.Transform3D(translation=pos, quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
-        self.rec.log("world/vehicle/body", rr.Boxes3D(half_sizes=[[0.05, 0.05, 0.01]], colors=[(40, 120, 255)]),
-                     static=True)
+        self.rec.log(
+            "world/vehicle/body", rr.Boxes3D(half_sizes=[[0.05, 0.05, 0.01]], colors=[(40, 120, 255)]), static=True
+        )
         self.trail.append([float(v) for v in pos])
         self.rec.log("world/trajectory", rr.LineStrips3D([self.trail], colors=[(40, 200, 120)], radii=0.005))
         for i, name in enumerate(("f_des", "w_roll", "w_pitch", "w_yaw")[: len(action)]):

@@ -30,9 +30,7 @@ def denormalize(a: float, lo: float, hi: float) -> float:
 
 
 @wp.func
-def mix(
-    thrust: float, torque: wp.vec3, arm_d: float, yaw_coeff: float
-) -> wp.vec4:
+def mix(thrust: float, torque: wp.vec3, arm_d: float, yaw_coeff: float) -> wp.vec4:
     """Motor thrusts (N, unclipped) that produce `thrust` (N) and body `torque` (N m)."""
     t = wp.vec4(0.0)
     for i in range(4):

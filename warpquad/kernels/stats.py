@@ -53,7 +53,14 @@ def record_episode(
         wp.atomic_add(stats, NAN_RESETS, 1.0)
 
 
-LOG_NAMES = ("crash_rate", "distance_to_target_mean", "final_distance", "episode_return", "episode_length", "nan_resets")
+LOG_NAMES = (
+    "crash_rate",
+    "distance_to_target_mean",
+    "final_distance",
+    "episode_return",
+    "episode_length",
+    "nan_resets",
+)
 NUM_LOG = 6
 
 
