@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         from warpquad.config import TaskConfig, apply_overrides, from_dict, load_task_config, to_dict
-        from warpquad.training import Trainer, latest_checkpoint, new_run_dir, run_config
+        from warpquad.training import Trainer, checkpoint_config, latest_checkpoint, load_checkpoint, new_run_dir
 
         device = pick_device(args.device)
         overrides = list(args.overrides)
@@ -56,8 +56,8 @@ def main(argv: list[str] | None = None) -> int:
             resume = Path(args.resume)
             run_dir = resume if resume.is_dir() else resume.parent
             resume = latest_checkpoint(run_dir) if resume.is_dir() else resume
-
-            cfg = from_dict(TaskConfig, apply_overrides(to_dict(run_config(run_dir)), overrides))
+            saved = checkpoint_config(resume, load_checkpoint(resume))
+            cfg = from_dict(TaskConfig, apply_overrides(to_dict(saved), overrides))
         else:
             cfg = load_task_config(args.task, overrides)
             run_dir = new_run_dir(args.log_dir, Path(args.task).stem)

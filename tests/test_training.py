@@ -33,8 +33,7 @@ def test_hover_crash_rate_falls(tmp_path):
     cfg = load_task_config(
         "hover",
         [
-            "num_envs=2048",
-            "runner.max_iterations=60",
+            "runner.max_iterations=45",
             "runner.stop_at_goal=true",
             "runner.goal_crash_rate=0.3",
             "runner.goal_final_distance=null",

@@ -9,19 +9,10 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from warpquad.config import TaskConfig, from_dict
+from warpquad.config import TaskConfig, apply_overrides, from_dict, to_dict
 from warpquad.env import QuadEnv, WarpEnv
 from warpquad.tasks import env_from_config
-from warpquad.training import CheckpointError, load_checkpoint, rsl_rl_train_cfg, run_config
-
-
-def checkpoint_config(path: Path, ckpt: dict) -> TaskConfig:
-    """The run's resolved config: from the run directory, else from the checkpoint itself."""
-    if (path.parent / "config.yaml").is_file():
-        return run_config(path.parent)
-    if "config" in ckpt:
-        return from_dict(TaskConfig, ckpt["config"])
-    raise CheckpointError(f"{path}: no config.yaml beside it and none inside")
+from warpquad.training import CheckpointError, checkpoint_config, load_checkpoint, rsl_rl_train_cfg
 
 
 @dataclass
@@ -38,8 +29,6 @@ def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[st
     path = Path(path)
     ckpt = load_checkpoint(path)
     cfg = checkpoint_config(path, ckpt)
-    from warpquad.config import apply_overrides, to_dict
-
     data = apply_overrides(to_dict(cfg), [f"num_envs={num_envs}", *(overrides or [])])
     cfg = from_dict(TaskConfig, data)
     env = env_from_config(cfg, device)

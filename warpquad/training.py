@@ -114,6 +114,15 @@ def run_config(run_dir: Path) -> TaskConfig:
         return from_dict(TaskConfig, yaml.safe_load(f))
 
 
+def checkpoint_config(path: Path, ckpt: dict) -> TaskConfig:
+    """A checkpoint's resolved config: its run directory's config.yaml, else the copy inside it."""
+    if (path.parent / CONFIG_FILE).is_file():
+        return run_config(path.parent)
+    if "config" in ckpt:
+        return from_dict(TaskConfig, ckpt["config"])
+    raise CheckpointError(f"{path}: no {CONFIG_FILE} beside it and no config inside")
+
+
 def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
     """Whether the last iterations' metrics meet the task's goal (runner.goal_*).
 
@@ -257,7 +266,11 @@ class Trainer:
                 )
                 self.history.append(metrics)
                 self._log(metrics, last, time.perf_counter() - t_run, it - first + 1)
-                if self.goal is None and goal_reached(self.cfg, self.history[-self.cfg.runner.goal_window :]):
+                # Episodes cut short by the random initial lengths end as early time-outs: judge
+                # the goal only once every env has lived a full episode length.
+                settled = self.env_steps >= self.env.max_episode_length * self.env.num_envs
+                window = self.history[-self.cfg.runner.goal_window :]
+                if self.goal is None and settled and goal_reached(self.cfg, window):
                     self.goal = {"iteration": it, "env_steps": self.env_steps, "wall_s": self.wall_s}
                     if self.cfg.runner.stop_at_goal:
                         break
