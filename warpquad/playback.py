@@ -12,7 +12,7 @@ from rsl_rl.runners import OnPolicyRunner
 from warpquad.config import TaskConfig, apply_overrides, from_dict, to_dict
 from warpquad.env import QuadEnv, WarpEnv
 from warpquad.tasks import env_from_config
-from warpquad.training import CheckpointError, checkpoint_config, load_checkpoint, rsl_rl_train_cfg
+from warpquad.training import CheckpointError, checkpoint_config, load_checkpoint, make_runner
 
 
 @dataclass
@@ -32,7 +32,7 @@ def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[st
     data = apply_overrides(to_dict(cfg), [f"num_envs={num_envs}", *(overrides or [])])
     cfg = from_dict(TaskConfig, data)
     env = env_from_config(cfg, device)
-    runner = OnPolicyRunner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
+    runner = make_runner(env, cfg, device)
     try:
         runner.alg.load(ckpt, {"actor": True, "critic": True}, strict=True)
     except RuntimeError as e:

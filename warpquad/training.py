@@ -8,6 +8,8 @@ Ctrl-C, final) and can resume.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -72,6 +74,12 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "obs_normalization": pol.obs_normalization,
         },
     }
+
+
+def make_runner(env: WarpEnv, cfg: TaskConfig, device: str) -> OnPolicyRunner:
+    """rsl-rl's runner (it builds PPO, the actor and the critic), without its model printout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return OnPolicyRunner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
 
 
 def save_atomic(obj: Any, path: Path) -> None:
@@ -170,7 +178,7 @@ class Trainer:
         if self.cfg.runner.torch_threads > 0:
             torch.set_num_threads(self.cfg.runner.torch_threads)
         self.env: WarpEnv = env_from_config(self.cfg, self.device)
-        self.runner = OnPolicyRunner(self.env, rsl_rl_train_cfg(self.cfg), log_dir=None, device=self.device)
+        self.runner = make_runner(self.env, self.cfg, self.device)
         self.alg = self.runner.alg
         self.iteration = 0  # completed iterations = index of the next one
         self.env_steps = 0

@@ -1,0 +1,60 @@
+"""play.py end to end on a freshly trained (tiny) hover run: metrics, JSON, Rerun file, export."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from warpquad.config import load_task_config
+from warpquad.playback import load_policy
+from warpquad.training import Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def hover_checkpoint(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("play") / "run"
+    cfg = load_task_config("hover", ["num_envs=32", "runner.num_steps_per_env=8", "runner.max_iterations=1"])
+    Trainer(cfg, "cpu", run, quiet=True).learn()
+    return run / "model_0.pt"
+
+
+def test_play_writes_metrics_recording_and_exports(hover_checkpoint, tmp_path):
+    rrd, js = tmp_path / "hover.rrd", tmp_path / "m.json"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "play.py",
+            "--checkpoint",
+            str(hover_checkpoint),
+            "--steps",
+            "60",
+            "--rrd",
+            str(rrd),
+            "--json",
+            str(js),
+            "--export",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(js.read_text())
+    assert metrics["steps"] == 60 and metrics["seconds"] == pytest.approx(1.2)
+    assert "crash_rate" in metrics and isinstance(metrics["crashed"], bool)
+    assert rrd.is_file() and rrd.stat().st_size > 1000
+    exported = hover_checkpoint.parent / "exported"
+    assert (exported / "policy.onnx").is_file()
+    # The TorchScript policy is the deterministic policy.
+    jit = torch.jit.load(str(exported / "policy.pt"))
+    lp = load_policy(hover_checkpoint, 4, "cpu")
+    obs = lp.env.get_observations()
+    torch.testing.assert_close(jit(obs["policy"]), lp.policy(obs))
