@@ -100,6 +100,9 @@ class WarpEnv(VecEnv):
     def _alloc_task_buffers(self) -> None:
         """Allocate task-specific Warp buffers (inside the env's device scope)."""
 
+    def _launch_command(self) -> None:
+        """Launch the once-per-policy-step action decoding, if the task has one."""
+
     @abstractmethod
     def _launch_control(self) -> None:
         """Launch the action -> actuation kernel (once per physics substep)."""
@@ -119,6 +122,7 @@ class WarpEnv(VecEnv):
     # -- the step ---------------------------------------------------------------------------
 
     def _step_launches(self) -> None:
+        self._launch_command()
         for _ in range(self.substeps):
             self._launch_control()
             self.sim.step()
@@ -241,6 +245,16 @@ class QuadEnv(WarpEnv):
 
     def _alloc_task_buffers(self) -> None:
         self._motor_cmd = wp.zeros((self.num_envs, 4), dtype=float)
+        self._command = wp.zeros(self.num_envs, dtype=wp.vec4)
+
+    def _launch_command(self) -> None:
+        v, c = self.vehicle, self.cfg.controller
+        wp.launch(
+            control.ctbr_command,
+            self.num_envs,
+            inputs=[v.mass, v.gravity, wp.vec2(*c.f_des_g_range), _vec3(c.rate_limit_rad_s), self._action],
+            outputs=[self._command],
+        )
 
     def _launch_control(self) -> None:
         v, c = self.vehicle, self.cfg.controller
@@ -250,18 +264,14 @@ class QuadEnv(WarpEnv):
             self.num_envs,
             inputs=[
                 v.body_id,
-                v.mass,
                 _vec3(v.inertia),
-                v.gravity,
                 v.arm_d,
                 v.yaw_torque_coeff,
                 v.max_thrust,
                 _vec3(c.kp),
-                wp.vec2(*c.f_des_g_range),
-                _vec3(c.rate_limit_rad_s),
                 d.qpos,
                 d.qvel,
-                self._action,
+                self._command,
             ],
             outputs=[d.xfrc_applied, self._motor_cmd],
         )

@@ -5,6 +5,9 @@ import warp as wp
 from warpquad.kernels.math import is_finite_row
 from warpquad.kernels.stats import record_episode
 
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.kernel
 def cartpole_task(

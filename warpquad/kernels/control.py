@@ -1,6 +1,7 @@
-"""Action -> actuation kernels, run at every physics substep.
+"""Action -> actuation kernels.
 
-`ctbr_controller` closes the recipe's body-rate loop with feedback linearization,
+`ctbr_command` decodes the policy's action once per policy step (zero-order hold);
+`ctbr_controller`, run at every physics substep, closes the recipe's body-rate loop with feedback linearization,
     u = K_p (w_des - w) + w x (J w),
 so the closed loop is J dw/dt = K_p (w_des - w). The mixer turns (thrust, u) into four motor
 thrusts for an X layout, clips each to [0, max_thrust] and writes the resulting wrench into
@@ -15,6 +16,9 @@ m1 and m3 spin clockwise seen from above (reaction torque +z), m2 and m4 counter
 import warp as wp
 
 from warpquad.kernels.math import quat_rotate_wxyz
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
 
 # Per-motor signs of x, y and of the reaction yaw torque (same order as the layout above).
 MOTOR_SX = wp.constant(wp.vec4(1.0, -1.0, -1.0, 1.0))
@@ -31,80 +35,90 @@ def denormalize(a: float, lo: float, hi: float) -> float:
 
 @wp.func
 def mix(thrust: float, torque: wp.vec3, arm_d: float, yaw_coeff: float) -> wp.vec4:
-    """Motor thrusts (N, unclipped) that produce `thrust` (N) and body `torque` (N m)."""
-    t = wp.vec4(0.0)
-    for i in range(4):
-        t[i] = (
-            0.25 * thrust
-            + MOTOR_SY[i] * torque[0] / (4.0 * arm_d)
-            - MOTOR_SX[i] * torque[1] / (4.0 * arm_d)
-            + MOTOR_SYAW[i] * torque[2] / (4.0 * yaw_coeff)
-        )
-    return t
+    """Motor thrusts (N, unclipped) that produce `thrust` (N) and body `torque` (N m).
+
+    The allocation matrix's rows (1, sy d, -sx d, syaw c) are orthogonal with squared norms
+    4, 4 d^2, 4 d^2, 4 c^2, so its inverse is its transpose scaled row by row.
+    """
+    return (
+        0.25 * thrust * wp.vec4(1.0)
+        + (torque[0] / (4.0 * arm_d)) * MOTOR_SY
+        - (torque[1] / (4.0 * arm_d)) * MOTOR_SX
+        + (torque[2] / (4.0 * yaw_coeff)) * MOTOR_SYAW
+    )
 
 
 @wp.func
-def motor_wrench(thrusts: wp.vec4, arm_d: float, yaw_coeff: float) -> wp.spatial_vector:
-    """Body-frame (torque, total thrust) packed as (tx, ty, tz, F, 0, 0) of the four motor thrusts."""
-    tx = float(0.0)
-    ty = float(0.0)
-    tz = float(0.0)
-    f = float(0.0)
-    for i in range(4):
-        f += thrusts[i]
-        tx += MOTOR_SY[i] * arm_d * thrusts[i]
-        ty -= MOTOR_SX[i] * arm_d * thrusts[i]
-        tz += MOTOR_SYAW[i] * yaw_coeff * thrusts[i]
-    return wp.spatial_vector(tx, ty, tz, f, 0.0, 0.0)
+def motor_torque(thrusts: wp.vec4, arm_d: float, yaw_coeff: float) -> wp.vec3:
+    """Body-frame torque (N m) of the four motor thrusts: sum r_i x (0, 0, T_i) + yaw reaction."""
+    return wp.vec3(
+        arm_d * wp.dot(MOTOR_SY, thrusts), -arm_d * wp.dot(MOTOR_SX, thrusts), yaw_coeff * wp.dot(MOTOR_SYAW, thrusts)
+    )
+
+
+@wp.kernel
+def ctbr_command(
+    # Model:
+    mass: float,
+    gravity: float,
+    f_des_g_range: wp.vec2,
+    rate_limit: wp.vec3,
+    # Data in:
+    action_in: wp.array2d(dtype=float),
+    # Data out:
+    command_out: wp.array(dtype=wp.vec4),
+):
+    """Once per policy step: normalized action -> (collective thrust N, w_des rad/s), held for the substeps."""
+    worldid = wp.tid()
+    a = wp.vec4(action_in[worldid, 0], action_in[worldid, 1], action_in[worldid, 2], action_in[worldid, 3])
+    if not (wp.isfinite(a[0]) and wp.isfinite(a[1]) and wp.isfinite(a[2]) and wp.isfinite(a[3])):
+        a = wp.vec4(0.0)  # the task kernel resets this env at the end of the step
+    f_des_g = denormalize(a[0], f_des_g_range[0], f_des_g_range[1])
+    command_out[worldid] = wp.vec4(
+        f_des_g * gravity * mass,
+        wp.clamp(a[1], -1.0, 1.0) * rate_limit[0],
+        wp.clamp(a[2], -1.0, 1.0) * rate_limit[1],
+        wp.clamp(a[3], -1.0, 1.0) * rate_limit[2],
+    )
 
 
 @wp.kernel
 def ctbr_controller(
     # Model:
     body_id: int,
-    mass: float,
     inertia: wp.vec3,
-    gravity: float,
     arm_d: float,
     yaw_coeff: float,
     max_thrust: float,
     kp: wp.vec3,
-    f_des_g_range: wp.vec2,
-    rate_limit: wp.vec3,
     # Data in:
     qpos_in: wp.array2d(dtype=float),
     qvel_in: wp.array2d(dtype=float),
-    action_in: wp.array2d(dtype=float),
+    command_in: wp.array(dtype=wp.vec4),
     # Data out:
     xfrc_applied_out: wp.array2d(dtype=wp.spatial_vector),
     motor_cmd_out: wp.array2d(dtype=float),
 ):
+    """Every physics substep: rate loop, mixer, motor clipping, wrench into xfrc_applied."""
     worldid = wp.tid()
-
-    a = wp.vec4(action_in[worldid, 0], action_in[worldid, 1], action_in[worldid, 2], action_in[worldid, 3])
-    for i in range(4):
-        if not wp.isfinite(a[i]):
-            a = wp.vec4(0.0)  # the task kernel resets this env at the end of the step
-
-    f_des_g = denormalize(a[0], f_des_g_range[0], f_des_g_range[1])
-    w_des = wp.vec3(a[1] * rate_limit[0], a[2] * rate_limit[1], a[3] * rate_limit[2])
-    for i in range(3):
-        w_des[i] = wp.clamp(w_des[i], -rate_limit[i], rate_limit[i])
-
+    # Straight-line code: loops that mutate vectors measured ~1.6x slower on the CPU.
+    c = command_in[worldid]
     w = wp.vec3(qvel_in[worldid, 3], qvel_in[worldid, 4], qvel_in[worldid, 5])
-    jw = wp.cw_mul(inertia, w)
-    u = wp.cw_mul(kp, w_des - w) + wp.cross(w, jw)
+    u = wp.cw_mul(kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, wp.cw_mul(inertia, w))
 
-    thrusts = mix(f_des_g * gravity * mass, u, arm_d, yaw_coeff)
-    for i in range(4):
-        cmd = wp.clamp(thrusts[i] / max_thrust, 0.0, 1.0)
-        motor_cmd_out[worldid, i] = cmd
-        thrusts[i] = cmd * max_thrust
+    cmd = mix(c[0], u, arm_d, yaw_coeff) / max_thrust
+    cmd = wp.vec4(
+        wp.clamp(cmd[0], 0.0, 1.0), wp.clamp(cmd[1], 0.0, 1.0), wp.clamp(cmd[2], 0.0, 1.0), wp.clamp(cmd[3], 0.0, 1.0)
+    )
+    motor_cmd_out[worldid, 0] = cmd[0]
+    motor_cmd_out[worldid, 1] = cmd[1]
+    motor_cmd_out[worldid, 2] = cmd[2]
+    motor_cmd_out[worldid, 3] = cmd[3]
 
-    wrench = motor_wrench(thrusts, arm_d, yaw_coeff)
+    thrusts = cmd * max_thrust
     q = wp.vec4(qpos_in[worldid, 3], qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
-    force_world = quat_rotate_wxyz(q, wp.vec3(0.0, 0.0, wrench[3]))
-    torque_world = quat_rotate_wxyz(q, wp.vec3(wrench[0], wrench[1], wrench[2]))
+    force_world = quat_rotate_wxyz(q, wp.vec3(0.0, 0.0, thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]))
+    torque_world = quat_rotate_wxyz(q, motor_torque(thrusts, arm_d, yaw_coeff))
     # mujoco-warp's xfrc_applied is (force, torque), world frame, at the body's centre of mass.
     xfrc_applied_out[worldid, body_id] = wp.spatial_vector(force_world, torque_world)
 

@@ -9,6 +9,9 @@ import warp as wp
 from warpquad.kernels.math import in_box, is_finite_row, potential
 from warpquad.kernels.stats import record_episode
 
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.kernel
 def hover_task(

@@ -10,6 +10,9 @@ import warp as wp
 
 from warpquad.kernels.math import potential, quat_from_euler_wxyz
 
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
 
 @wp.kernel
 def rng_init(

@@ -6,6 +6,9 @@ per PPO iteration (outside `step`), so no host sync happens in the hot path.
 
 import warp as wp
 
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
 EPISODES = wp.constant(0)  # finished episodes
 CRASHES = wp.constant(1)  # episodes that ended in a terminating crash (non-finite included)
 TIME_OUTS = wp.constant(2)  # episodes that reached the time limit
