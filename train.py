@@ -24,6 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-dir", default="runs", help="runs are written to LOG_DIR/<task>/<timestamp>/")
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue")
     p.add_argument("--init-from", default=None, help="checkpoint whose policy warm-starts this run")
+    p.add_argument("--track", default=None, help="race tasks: track name (cfg/tracks/) or track YAML file")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -48,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         ):
             if value is not None:
                 overrides.append(f"{key}={value}")
+        if args.track:
+            overrides.append(f"race.track={args.track}")
         if args.no_graph:
             overrides.append("sim.use_graph=false")
 

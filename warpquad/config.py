@@ -140,6 +140,43 @@ class HoverConfig:
 
 
 @dataclass
+class RaceConfig:
+    """Multi-gate racing (the recipe's stage 3)."""
+
+    track: str = "circle"
+    """Track name (cfg/tracks/<track>.yaml) or a track YAML path; its world box replaces termination's."""
+    gate_radius: float = 0.5
+    """A gate is passed when the drone comes within this distance of its centre (m)."""
+    gate_bonus: float = 5.0
+    """Reward for passing the target gate."""
+    start_gate: Literal["random", "fixed"] = "random"
+    """'random': spawn at a random gate i, target i+1 (the recipe); 'fixed': the track's start pose, target gate 0."""
+    spawn_pos_noise: float = 0.1
+    """Spawn position perturbation, uniform per axis in +- this (m)."""
+    spawn_max_tilt_rad: float = 0.1
+    """Random-start roll and pitch, uniform in +- this."""
+    spawn_yaw_noise_rad: float = 0.3
+    """Random-start yaw perturbation around the heading to the target gate."""
+    spawn_max_lin_vel: float = 0.2
+    """Spawn linear velocity, uniform per axis in +- this (m/s)."""
+    spawn_max_ang_vel: float = 0.2
+    """Spawn body rates, uniform per axis in +- this (rad/s)."""
+    obs_relative_gate: bool = False
+    """Gate slots hold gate - position instead of absolute gate positions (recipe: absolute)."""
+    obs_next_next_gate: bool = False
+    """Append the gate after the target (3 more observations)."""
+    obs_gate_orientation: bool = False
+    """Append the target gate's quaternion w,x,y,z (4 more observations)."""
+
+    def __post_init__(self) -> None:
+        _require(self.gate_radius > 0, "race.gate_radius", "must be > 0")
+
+    @property
+    def num_obs(self) -> int:
+        return 16 + 3 * self.obs_next_next_gate + 4 * self.obs_gate_orientation
+
+
+@dataclass
 class PPOConfig:
     """rsl-rl PPO hyperparameters (passed through to `rsl_rl.algorithms.PPO`)."""
 
@@ -205,6 +242,8 @@ class RunnerConfig:
     """Goal: an iteration's final_distance (m, at time-outs) at or below this."""
     goal_episode_length: float | None = None
     """Goal: an iteration's mean episode length (steps) at or above this."""
+    goal_gates_passed: float | None = None
+    """Goal: an iteration's mean gates passed per episode at or above this (race)."""
     goal_window: int = 3
     """Goal metrics are averaged over this many last iterations."""
     stop_at_goal: bool = False
@@ -215,7 +254,7 @@ class RunnerConfig:
 class TaskConfig:
     """One task: which env family, its parameters, and how to train it."""
 
-    task: Literal["cartpole", "hover"] = "hover"
+    task: Literal["cartpole", "hover", "race"] = "hover"
     """Env family (selects the Warp task kernels)."""
     num_envs: int = 4096
     """Parallel environments (MuJoCo worlds)."""
@@ -229,6 +268,7 @@ class TaskConfig:
     reset: ResetConfig = field(default_factory=ResetConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
     hover: HoverConfig = field(default_factory=HoverConfig)
+    race: RaceConfig = field(default_factory=RaceConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     runner: RunnerConfig = field(default_factory=RunnerConfig)

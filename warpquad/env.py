@@ -24,8 +24,10 @@ from warpquad.config import ASSET_DIR, TaskConfig
 from warpquad.kernels import cartpole as cartpole_k
 from warpquad.kernels import control, reset
 from warpquad.kernels import hover as hover_k
+from warpquad.kernels import race as race_k
 from warpquad.kernels import stats as stats_k
 from warpquad.sim import Simulator
+from warpquad.tracks import Track, load_track
 from warpquad.vehicle import load_vehicle
 
 
@@ -88,7 +90,7 @@ class WarpEnv(VecEnv):
         # start from fresh episodes with the RNG re-seeded, so a seed fully determines a run.
         with wp.ScopedDevice(self.wp_device):
             wp.launch(reset.rng_init, n, inputs=[cfg.seed], outputs=[self._rng])
-        self._stats_t.zero_()
+        self._clear_stats()
         self.reset()
 
     # -- task hooks -------------------------------------------------------------------------
@@ -179,9 +181,19 @@ class WarpEnv(VecEnv):
             "episode_length": v["length"] / n if n else math.nan,
             "nan_resets": v["nan_resets"],
         }
+        if isinstance(self, RaceEnv):
+            out["gates_passed_mean"] = v["gates"] / n if n else math.nan
+            out["laps_mean"] = v["laps"] / n if n else math.nan
+            out["laps_completed"] = v["lap_count"]
+            out["lap_time_mean_s"] = v["lap_time"] / v["lap_count"] if v["lap_count"] else math.nan
+            out["lap_time_best_s"] = v["best_lap"] if v["lap_count"] else math.nan
         if clear:
-            self._stats_t.zero_()
+            self._clear_stats()
         return out
+
+    def _clear_stats(self) -> None:
+        self._stats_t.zero_()
+        self._stats_t[stats_k.BEST_LAP] = stats_k.NO_LAP
 
 
 class CartpoleEnv(WarpEnv):
@@ -358,3 +370,142 @@ class HoverEnv(QuadEnv):
     def _launch_observation(self) -> None:
         d = self.sim.data
         wp.launch(hover_k.hover_observation, self.num_envs, inputs=[d.qpos, d.qvel], outputs=[self._obs])
+
+
+class RaceEnv(QuadEnv):
+    """Fly through the gates of a track in order; 16-d observation (state + target gate)."""
+
+    def __init__(self, cfg: TaskConfig, device: str = "cpu", track: Track | None = None) -> None:
+        self.track = track if track is not None else load_track(cfg.race.track)
+        self.num_obs = cfg.race.num_obs
+        super().__init__(cfg, device)
+        self._target_gate_t = wp.to_torch(self._target_gate)
+        self._gates_passed_t = wp.to_torch(self._gates_passed)
+        self._episode_gates_t = wp.to_torch(self._episode_gates)
+
+    def _alloc_task_buffers(self) -> None:
+        super()._alloc_task_buffers()
+        n = self.num_envs
+        self._gate_pos = wp.array([g.position for g in self.track.gates], dtype=wp.vec3)
+        self._gate_quat = wp.array([g.quat for g in self.track.gates], dtype=wp.vec4)
+        self._target_gate = wp.zeros(n, dtype=int)
+        self._potential = wp.zeros(n, dtype=float)
+        self._distance_sum = wp.zeros(n, dtype=float)
+        self._gates_passed = wp.zeros(n, dtype=int)
+        self._lap_start = wp.zeros(n, dtype=int)
+        self._episode_gates = wp.zeros(n, dtype=int)
+
+    @property
+    def num_gates(self) -> int:
+        return len(self.track.gates)
+
+    @property
+    def target_gate(self) -> torch.Tensor:
+        """Index of each env's target gate (a view)."""
+        return self._target_gate_t
+
+    @property
+    def gates_passed(self) -> torch.Tensor:
+        """Gates passed in each env's current episode (a view)."""
+        return self._gates_passed_t
+
+    @property
+    def episode_gates(self) -> torch.Tensor:
+        """Gates passed in each env's last finished episode (a view; written when it ends)."""
+        return self._episode_gates_t
+
+    @property
+    def target(self) -> np.ndarray:
+        """Env 0's target gate position (for recording)."""
+        return np.array(self.track.gates[int(self._target_gate_t[0])].position)
+
+    def _launch_task(self) -> None:
+        r, rc = self.cfg.reward, self.cfg.race
+        d = self.sim.data
+        wp.launch(
+            race_k.race_task,
+            self.num_envs,
+            inputs=[
+                self._gate_pos,
+                self.track.loop,
+                _vec3(self.track.world_low),
+                _vec3(self.track.world_high),
+                self.max_episode_length,
+                self.step_dt,
+                rc.gate_radius,
+                r.progress,
+                r.orientation,
+                r.crash,
+                r.alive,
+                rc.gate_bonus,
+                d.qpos,
+                d.qvel,
+                self._action,
+            ],
+            outputs=[
+                self._target_gate,
+                self._potential,
+                self._episode_length,
+                self._episode_return,
+                self._distance_sum,
+                self._gates_passed,
+                self._lap_start,
+                self._episode_gates,
+                self._reward,
+                self._time_out,
+                self._done,
+                self._stats,
+            ],
+        )
+
+    def _launch_reset(self, reset_all: bool) -> None:
+        rc = self.cfg.race
+        d = self.sim.data
+        wp.launch(
+            race_k.race_reset,
+            self.num_envs,
+            inputs=[
+                self._gate_pos,
+                rc.start_gate == "random",
+                _vec3(self.track.start_position),
+                wp.vec4(*self.track.start_quat),
+                rc.spawn_pos_noise,
+                rc.spawn_max_tilt_rad,
+                rc.spawn_yaw_noise_rad,
+                rc.spawn_max_lin_vel,
+                rc.spawn_max_ang_vel,
+                reset_all,
+                self._done,
+            ],
+            outputs=[
+                self._rng,
+                d.qpos,
+                d.qvel,
+                self._target_gate,
+                self._potential,
+                self._episode_length,
+                self._episode_return,
+                self._distance_sum,
+                self._gates_passed,
+                self._lap_start,
+            ],
+        )
+
+    def _launch_observation(self) -> None:
+        rc = self.cfg.race
+        d = self.sim.data
+        wp.launch(
+            race_k.race_observation,
+            self.num_envs,
+            inputs=[
+                self._gate_pos,
+                self._gate_quat,
+                rc.obs_relative_gate,
+                rc.obs_next_next_gate,
+                rc.obs_gate_orientation,
+                d.qpos,
+                d.qvel,
+                self._target_gate,
+            ],
+            outputs=[self._obs],
+        )

@@ -10,7 +10,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from warpquad.config import TaskConfig, apply_overrides, from_dict, to_dict
-from warpquad.env import QuadEnv, WarpEnv
+from warpquad.env import QuadEnv, RaceEnv, WarpEnv
 from warpquad.tasks import env_from_config
 from warpquad.training import CheckpointError, checkpoint_config, load_checkpoint, make_runner
 
@@ -45,45 +45,101 @@ class RolloutResult:
     steps: int
     episodes: dict[str, float]
     crashed: bool
-    returns: list[float] = field(default_factory=list)
+    gates_passed: int = 0
+    laps: int = 0
+    lap_times_s: list[float] = field(default_factory=list)
 
 
 def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
-    """Run the deterministic policy for `steps` policy steps from a fresh reset."""
+    """Run the deterministic policy for `steps` policy steps from a fresh reset.
+
+    Env 0 is followed (and recorded): crash, and for races its gates, laps and lap times.
+    """
     env = lp.env
+    race = isinstance(env, RaceEnv)
     obs, _ = env.reset()
     env.episode_stats(clear=True)
     crashed = False
-    ep_return = torch.zeros(env.num_envs)
-    returns: list[float] = []
+    gates_total = 0
+    lap_times: list[float] = []
+    lap_start = 0
     if recorder is not None and isinstance(env, QuadEnv):
-        recorder.log_world_box(env.cfg.termination.world_low, env.cfg.termination.world_high)
+        if race:
+            recorder.log_world_box(env.track.world_low, env.track.world_high)
+            recorder.log_track(env.track)
+        else:
+            recorder.log_world_box(env.cfg.termination.world_low, env.cfg.termination.world_high)
     with torch.inference_mode():
         for t in range(steps):
+            prev_target = int(env.target_gate[0]) if race else 0
             actions = lp.policy(obs)
             obs, rew, done, extras = env.step(actions)
-            ep_return += rew.cpu()
-            terminated = done.bool() & ~extras["time_outs"].bool()
-            crashed = crashed or bool(terminated[0])
-            for i in torch.nonzero(done.cpu()).flatten().tolist():
-                returns.append(float(ep_return[i]))
-                ep_return[i] = 0.0
+            d0 = bool(done[0])
+            crashed = crashed or (d0 and not bool(extras["time_outs"][0]))
+            if race:
+                passed = int(env.episode_gates[0]) if d0 else int(env.gates_passed[0])
+                new_pass = passed > 0 and (d0 or int(env.target_gate[0]) != prev_target)
+                if new_pass and passed % env.num_gates == 0 and passed // env.num_gates > len(lap_times):
+                    lap_times.append((t + 1 - lap_start) * env.step_dt)
+                    lap_start = t + 1
+                if d0:
+                    gates_total += passed
+                    lap_start = t + 1
             if recorder is not None:
-                _record(recorder, env, t, actions[0], float(rew[0]), bool(done[0]))
-    return RolloutResult(steps=steps, episodes=env.episode_stats(), crashed=crashed, returns=returns)
+                _record(recorder, env, t, actions[0], float(rew[0]), d0)
+    if race and not d0:
+        gates_total += int(env.gates_passed[0])
+    return RolloutResult(
+        steps=steps,
+        episodes=env.episode_stats(),
+        crashed=crashed,
+        gates_passed=gates_total,
+        laps=len(lap_times),
+        lap_times_s=lap_times,
+    )
 
 
 def _record(recorder, env: WarpEnv, t: int, action: torch.Tensor, reward: float, done: bool) -> None:
     qpos = env.sim.qpos[0].cpu().numpy()
     if isinstance(env, QuadEnv):
-        recorder.log_target(np.asarray(env.target))
-        recorder.log_step(t, qpos[:3], qpos[3:7], action.cpu().numpy(), env.motor_commands[0].cpu().numpy(), reward)
+        if isinstance(env, RaceEnv):
+            recorder.log_target_gate(int(env.target_gate[0]), env.track)
+        else:
+            recorder.log_target(np.asarray(env.target))
+        speed = float(np.linalg.norm(env.sim.qvel[0, :3].cpu().numpy()))
+        recorder.log_step(
+            t, qpos[:3], qpos[3:7], action.cpu().numpy(), env.motor_commands[0].cpu().numpy(), reward, speed
+        )
     else:  # cart-pole: cart on x, pole attitude about y
         angle = float(qpos[1])
         quat = np.array([np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0])
-        recorder.log_step(t, np.array([qpos[0], 0.0, 0.0]), quat, action.cpu().numpy(), None, reward)
+        recorder.log_step(t, np.array([qpos[0], 0.0, 0.0]), quat, action.cpu().numpy(), None, reward, 0.0)
     if done:
         recorder.new_episode()
+
+
+def evaluate_gates(path: Path, device: str, episodes: int = 100, overrides: list[str] | None = None) -> dict:
+    """Deterministic gates per episode over `episodes` random-start episodes (one per env)."""
+    lp = load_policy(path, episodes, device, ["race.start_gate=random", *(overrides or [])])
+    env = lp.env
+    obs, _ = env.reset()
+    env.episode_stats(clear=True)
+    finished = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    gates = torch.zeros(env.num_envs, dtype=torch.int64, device=env.device)
+    crashed = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            obs, _, done, extras = env.step(lp.policy(obs))
+            new = done.bool() & ~finished
+            gates[new] = env.episode_gates[new].long()
+            crashed |= new & ~extras["time_outs"].bool()
+            finished |= new
+    return {
+        "episodes": episodes,
+        "episode_s": env.max_episode_length * env.step_dt,
+        "gates_per_episode": float(gates.float().mean()),
+        "crash_rate": float(crashed.float().mean()),
+    }
 
 
 def export(lp: LoadedPolicy) -> list[Path]:

@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 from warpquad.config import TaskConfig, load_task_config
-from warpquad.env import CartpoleEnv, HoverEnv, WarpEnv
+from warpquad.env import CartpoleEnv, HoverEnv, RaceEnv, WarpEnv
 
-ENV_CLASSES: dict[str, type[WarpEnv]] = {"cartpole": CartpoleEnv, "hover": HoverEnv}
+ENV_CLASSES: dict[str, type[WarpEnv]] = {"cartpole": CartpoleEnv, "hover": HoverEnv, "race": RaceEnv}
 
 
 def env_from_config(cfg: TaskConfig, device: str = "cpu") -> WarpEnv:

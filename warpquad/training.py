@@ -150,6 +150,8 @@ def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
         checks.append(mean("final_distance") <= r.goal_final_distance)
     if r.goal_episode_length is not None:
         checks.append(mean("episode_length") >= r.goal_episode_length)
+    if r.goal_gates_passed is not None:
+        checks.append(mean("gates_passed_mean") >= r.goal_gates_passed)
     return bool(checks) and all(checks)
 
 

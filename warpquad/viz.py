@@ -25,6 +25,7 @@ class RerunRecorder:
             self.rec.save(str(rrd))
         self.step_dt = step_dt
         self.trail: list[list[float]] = []
+        self.speeds: list[float] = []
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     def log_world_box(self, low: list[float], high: list[float]) -> None:
@@ -38,6 +39,33 @@ class RerunRecorder:
     def log_target(self, target: np.ndarray) -> None:
         self.rec.log("world/target", rr.Points3D([target], radii=0.05, colors=[(255, 60, 60)]))
 
+    def log_track(self, track) -> None:
+        """Each gate as an oriented rectangle of its opening size, drawn in the gate's y-z plane."""
+        for i, g in enumerate(track.gates):
+            w, h = g.size[0] / 2, g.size[1] / 2
+            corners = np.array([[0, -w, -h], [0, w, -h], [0, w, h], [0, -w, h], [0, -w, -h]])
+            self.rec.log(
+                f"world/gates/{i}",
+                rr.LineStrips3D([corners], colors=[(255, 160, 0)], radii=0.02),
+                rr.Transform3D(translation=g.position, quaternion=_xyzw(g.quat)),
+                static=True,
+            )
+        self._last_target = -1
+
+    def log_target_gate(self, index: int, track) -> None:
+        """Highlight the target gate (only when it changes)."""
+        if index == getattr(self, "_last_target", -1):
+            return
+        self._last_target = index
+        g = track.gates[index]
+        w, h = g.size[0] / 2, g.size[1] / 2
+        corners = np.array([[0, -w, -h], [0, w, -h], [0, w, h], [0, -w, h], [0, -w, -h]])
+        self.rec.log(
+            "world/target_gate",
+            rr.LineStrips3D([corners], colors=[(255, 40, 40)], radii=0.04),
+            rr.Transform3D(translation=g.position, quaternion=_xyzw(g.quat)),
+        )
+
     def log_step(
         self,
         step: int,
@@ -46,24 +74,46 @@ class RerunRecorder:
         action: np.ndarray,
         motor_cmd: np.ndarray | None,
         reward: float,
+        speed: float,
     ) -> None:
         self.rec.set_time("time", duration=step * self.step_dt)
-        w, x, y, z = (float(v) for v in quat_wxyz)
-        self.rec.log("world/vehicle", rr.Transform3D(translation=pos, quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
+        self.rec.log("world/vehicle", rr.Transform3D(translation=pos, quaternion=_xyzw(quat_wxyz)))
         self.rec.log(
             "world/vehicle/body", rr.Boxes3D(half_sizes=[[0.05, 0.05, 0.01]], colors=[(40, 120, 255)]), static=True
         )
         self.trail.append([float(v) for v in pos])
-        self.rec.log("world/trajectory", rr.LineStrips3D([self.trail], colors=[(40, 200, 120)], radii=0.005))
+        self.speeds.append(speed)
+        if len(self.trail) % 5 == 0:  # the whole trail, coloured by speed (blue slow -> red fast)
+            self._log_trail()
         for i, name in enumerate(("f_des", "w_roll", "w_pitch", "w_yaw")[: len(action)]):
             self.rec.log(f"action/{name}", rr.Scalars(float(action[i])))
         if motor_cmd is not None:
             for i, u in enumerate(motor_cmd):
                 self.rec.log(f"motor/m{i + 1}", rr.Scalars(float(u)))
         self.rec.log("reward", rr.Scalars(reward))
+        self.rec.log("speed", rr.Scalars(speed))
+
+    def _log_trail(self) -> None:
+        if len(self.trail) < 2:
+            return
+        pts = np.array(self.trail)
+        v = np.array(self.speeds[1:])
+        t = np.clip(v / max(v.max(), 1e-6), 0.0, 1.0)
+        colors = np.stack([255 * t, 60 + 0 * t, 255 * (1 - t)], axis=1).astype(np.uint8)
+        segments = np.stack([pts[:-1], pts[1:]], axis=1)
+        self.rec.log("world/trajectory", rr.LineStrips3D(segments, colors=colors, radii=0.01))
 
     def new_episode(self) -> None:
+        self._log_trail()
         self.trail = []
+        self.speeds = []
 
     def close(self) -> None:
+        self._log_trail()
         self.rec.flush()
+
+
+def _xyzw(q_wxyz) -> rr.Quaternion:
+    """Rerun takes x,y,z,w; MuJoCo and warpquad store w,x,y,z."""
+    w, x, y, z = (float(v) for v in q_wxyz)
+    return rr.Quaternion(xyzw=[x, y, z, w])

@@ -17,7 +17,13 @@ FINAL_DISTANCE = wp.constant(4)  # sum over time-outs of the distance at the tim
 RETURN = wp.constant(5)  # sum of episode returns
 LENGTH = wp.constant(6)  # sum of episode lengths (policy steps)
 NAN_RESETS = wp.constant(7)  # envs reset because their state or action went non-finite
-NUM_STATS = 8
+GATES = wp.constant(8)  # sum over episodes of gates passed (race)
+LAPS = wp.constant(9)  # sum over episodes of laps completed (race)
+LAP_TIME = wp.constant(10)  # sum of lap times (s) of completed laps (race)
+LAP_COUNT = wp.constant(11)  # completed laps (race)
+BEST_LAP = wp.constant(12)  # best lap time (s); cleared to NO_LAP
+NUM_STATS = 13
+NO_LAP = 1.0e9
 
 STAT_NAMES = (
     "episodes",
@@ -28,7 +34,20 @@ STAT_NAMES = (
     "return",
     "length",
     "nan_resets",
+    "gates",
+    "laps",
+    "lap_time",
+    "lap_count",
+    "best_lap",
 )
+
+
+@wp.func
+def record_lap(stats: wp.array(dtype=float), lap_time: float):
+    """Add one completed lap."""
+    wp.atomic_add(stats, LAP_TIME, lap_time)
+    wp.atomic_add(stats, LAP_COUNT, 1.0)
+    wp.atomic_min(stats, BEST_LAP, lap_time)
 
 
 @wp.func
@@ -63,8 +82,10 @@ LOG_NAMES = (
     "episode_return",
     "episode_length",
     "nan_resets",
+    "gates_passed_mean",
+    "laps_mean",
 )
-NUM_LOG = 6
+NUM_LOG = 8
 
 
 @wp.kernel
@@ -82,3 +103,5 @@ def episode_log_means(
     log_out[3] = stats_in[RETURN] / n
     log_out[4] = stats_in[LENGTH] / n
     log_out[5] = stats_in[NAN_RESETS]
+    log_out[6] = stats_in[GATES] / n
+    log_out[7] = stats_in[LAPS] / n

@@ -1,0 +1,40 @@
+# Stage 3 of the recipe: chain the gates of the circle track (8 gates, r = 3 m).
+# Random start gate on every reset; the next gate's position is in the observation (16-d).
+task: race
+num_envs: 4096
+seed: 0
+vehicle: cf2
+sim:
+  physics_dt: 0.005
+  substeps: 4
+termination:
+  episode_length_s: 8.0        # 400 steps; the world box comes from the track
+race:
+  track: circle
+  gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
+  gate_bonus: 5.0
+  start_gate: random
+reward:
+  progress: 1.0
+  orientation: -0.2
+  crash: -5.0
+  alive: 0.1
+ppo:
+  learning_rate: 1.0e-3
+  schedule: adaptive
+  num_learning_epochs: 5
+  # 16 minibatches (4x the gradient steps of 4) kept the action std high enough to leave the
+  # hover optimum for the gates; with 4 the policy hovered safely and stopped (issue probe).
+  num_mini_batches: 16
+  entropy_coef: 0.005
+policy:
+  actor_hidden_dims: [64, 64]
+  critic_hidden_dims: [64, 64]
+  init_std: 1.0
+  obs_normalization: false
+runner:
+  num_steps_per_env: 24
+  max_iterations: 150
+  save_interval: 25
+  goal_crash_rate: 0.05
+  goal_gates_passed: 3.71

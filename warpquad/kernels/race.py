@@ -1,0 +1,219 @@
+"""Multi-gate racing: gate reward, target advance, laps, random-start resets and observations.
+
+Reward (recipe): progress on -|p - g_target|, orientation -0.2 |q_xyz|, crash -5, alive +0.1,
+plus `gate_bonus` when the drone comes within `gate_radius` of the target gate without
+crashing. On a pass the target advances (looping), the potential is reset to the new target
+so that the progress term has no jump, and the observation's gate slot (written after this
+kernel) shows the new gate in the same step.
+"""
+
+import warp as wp
+
+from warpquad.kernels.math import in_box, is_finite_row, potential, quat_from_euler_wxyz
+from warpquad.kernels.stats import GATES, LAPS, record_episode, record_lap
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def race_task(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    loop: bool,
+    world_low: wp.vec3,
+    world_high: wp.vec3,
+    max_episode_steps: int,
+    step_dt: float,
+    gate_radius: float,
+    w_progress: float,
+    w_orientation: float,
+    r_crash: float,
+    r_alive: float,
+    gate_bonus: float,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    action_in: wp.array2d(dtype=float),
+    # Task state (in and out):
+    target_gate_io: wp.array(dtype=int),
+    potential_io: wp.array(dtype=float),
+    episode_length_io: wp.array(dtype=int),
+    episode_return_io: wp.array(dtype=float),
+    distance_sum_io: wp.array(dtype=float),
+    gates_passed_io: wp.array(dtype=int),
+    lap_start_io: wp.array(dtype=int),
+    # Data out:
+    episode_gates_out: wp.array(dtype=int),
+    reward_out: wp.array(dtype=float),
+    time_out_out: wp.array(dtype=float),
+    done_out: wp.array(dtype=float),
+    stats_out: wp.array(dtype=float),
+):
+    worldid = wp.tid()
+    num_gates = gate_pos.shape[0]
+    finite = is_finite_row(qpos_in, worldid) and is_finite_row(qvel_in, worldid) and is_finite_row(action_in, worldid)
+    steps = episode_length_io[worldid] + 1
+    passed = gates_passed_io[worldid]
+
+    reward = float(0.0)
+    dist = float(0.0)
+    crashed = not finite
+    finished = False
+    if finite:
+        pos = wp.vec3(qpos_in[worldid, 0], qpos_in[worldid, 1], qpos_in[worldid, 2])
+        target = target_gate_io[worldid]
+        phi = potential(pos, gate_pos[target])
+        dist = -phi
+        q_xyz = wp.vec3(qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
+        reward = w_progress * (phi - potential_io[worldid]) + w_orientation * wp.length(q_xyz)
+        potential_io[worldid] = phi
+        crashed = not in_box(pos, world_low, world_high)
+        if not crashed and dist < gate_radius:
+            reward += gate_bonus
+            passed += 1
+            target += 1
+            if target == num_gates:
+                target = 0
+                finished = not loop
+            target_gate_io[worldid] = target
+            # Re-base the potential on the new target: no progress jump at the switch.
+            potential_io[worldid] = potential(pos, gate_pos[target])
+            if passed % num_gates == 0:
+                record_lap(stats_out, float(steps - lap_start_io[worldid]) * step_dt)
+                lap_start_io[worldid] = steps
+    gates_passed_io[worldid] = passed
+
+    time_out = (not crashed) and (not finished) and steps >= max_episode_steps
+    if crashed:
+        reward += r_crash
+    else:
+        reward += r_alive
+
+    ep_return = episode_return_io[worldid] + reward
+    dist_sum = distance_sum_io[worldid] + dist
+    episode_length_io[worldid] = steps
+    episode_return_io[worldid] = ep_return
+    distance_sum_io[worldid] = dist_sum
+
+    reward_out[worldid] = reward
+    time_out_out[worldid] = wp.where(time_out, 1.0, 0.0)
+    done = crashed or time_out or finished
+    done_out[worldid] = wp.where(done, 1.0, 0.0)
+    if done:
+        episode_gates_out[worldid] = passed  # survives the reset, for per-env evaluation
+        record_episode(stats_out, crashed, time_out, dist_sum / float(steps), dist, ep_return, steps, not finite)
+        wp.atomic_add(stats_out, GATES, float(passed))
+        wp.atomic_add(stats_out, LAPS, float(passed // num_gates))
+
+
+@wp.kernel
+def race_reset(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    random_start: bool,
+    start_pos: wp.vec3,
+    start_quat: wp.vec4,
+    pos_noise: float,
+    max_tilt: float,
+    yaw_noise: float,
+    max_lin_vel: float,
+    max_ang_vel: float,
+    reset_all: bool,
+    # Data in:
+    done_in: wp.array(dtype=float),
+    # Data out (masked):
+    rng_io: wp.array(dtype=wp.uint32),
+    qpos_out: wp.array2d(dtype=float),
+    qvel_out: wp.array2d(dtype=float),
+    target_gate_out: wp.array(dtype=int),
+    potential_out: wp.array(dtype=float),
+    episode_length_out: wp.array(dtype=int),
+    episode_return_out: wp.array(dtype=float),
+    distance_sum_out: wp.array(dtype=float),
+    gates_passed_out: wp.array(dtype=int),
+    lap_start_out: wp.array(dtype=int),
+):
+    """Random start gate: spawn at gate i (perturbed), facing gate i+1, which is the target.
+
+    Fixed start: spawn at the track's start pose (perturbed in position), target gate 0.
+    """
+    worldid = wp.tid()
+    if not reset_all and done_in[worldid] == 0.0:
+        return
+    num_gates = gate_pos.shape[0]
+    state = rng_io[worldid]
+    noise = wp.vec3(
+        wp.randf(state, -pos_noise, pos_noise),
+        wp.randf(state, -pos_noise, pos_noise),
+        wp.randf(state, -pos_noise, pos_noise),
+    )
+    roll = wp.randf(state, -max_tilt, max_tilt)
+    pitch = wp.randf(state, -max_tilt, max_tilt)
+    dyaw = wp.randf(state, -yaw_noise, yaw_noise)
+    target = int(0)
+    pos = start_pos + noise
+    q = start_quat
+    if random_start:
+        start = wp.randi(state, 0, num_gates)
+        target = (start + 1) % num_gates
+        pos = gate_pos[start] + noise
+        heading = gate_pos[target] - pos
+        q = quat_from_euler_wxyz(roll, pitch, wp.atan2(heading[1], heading[0]) + dyaw)
+    for i in range(3):
+        qpos_out[worldid, i] = pos[i]
+        qvel_out[worldid, i] = wp.randf(state, -max_lin_vel, max_lin_vel)
+        qvel_out[worldid, 3 + i] = wp.randf(state, -max_ang_vel, max_ang_vel)
+    for i in range(4):
+        qpos_out[worldid, 3 + i] = q[i]
+    rng_io[worldid] = state
+    target_gate_out[worldid] = target
+    potential_out[worldid] = potential(pos, gate_pos[target])
+    episode_length_out[worldid] = 0
+    episode_return_out[worldid] = 0.0
+    distance_sum_out[worldid] = 0.0
+    gates_passed_out[worldid] = 0
+    lap_start_out[worldid] = 0
+
+
+@wp.kernel
+def race_observation(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    gate_quat: wp.array(dtype=wp.vec4),
+    relative_gate: bool,
+    next_next_gate: bool,
+    gate_orientation: bool,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    target_gate_in: wp.array(dtype=int),
+    # Data out:
+    obs_out: wp.array2d(dtype=float),
+):
+    """13-d state + target gate position (16-d, the recipe's); optional extensions after it:
+    gate relative to the drone instead of absolute, the gate after the target, the target's
+    orientation quaternion (w,x,y,z)."""
+    worldid = wp.tid()
+    for i in range(7):
+        obs_out[worldid, i] = qpos_in[worldid, i]
+    for i in range(6):
+        obs_out[worldid, 7 + i] = qvel_in[worldid, i]
+    pos = wp.vec3(qpos_in[worldid, 0], qpos_in[worldid, 1], qpos_in[worldid, 2])
+    target = target_gate_in[worldid]
+    g = gate_pos[target]
+    offset = wp.vec3(0.0)
+    if relative_gate:
+        offset = pos
+    for i in range(3):
+        obs_out[worldid, 13 + i] = g[i] - offset[i]
+    col = int(16)
+    if next_next_gate:
+        g2 = gate_pos[(target + 1) % gate_pos.shape[0]]
+        for i in range(3):
+            obs_out[worldid, col + i] = g2[i] - offset[i]
+        col += 3
+    if gate_orientation:
+        gq = gate_quat[target]
+        for i in range(4):
+            obs_out[worldid, col + i] = gq[i]
