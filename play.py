@@ -25,6 +25,13 @@ def main(argv: list[str] | None = None) -> int:
     out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
     p.add_argument("--export", action="store_true", help="write ONNX and TorchScript policies into the run directory")
     p.add_argument("--json", default=None, help="also write the metrics to this JSON file")
+    p.add_argument("--track", default=None, help="race tasks: fly this track instead (name or YAML file)")
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=100,
+        help="race tasks: also report deterministic gates per episode over N random-start episodes (0: skip)",
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -35,10 +42,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     try:
-        from warpquad.playback import export, load_policy, rollout
+        from warpquad.playback import evaluate_gates, export, load_policy, rollout
+        from warpquad.training import checkpoint_config, load_checkpoint
 
         device = pick_device(args.device)
-        lp = load_policy(args.checkpoint, args.num_envs, device, args.overrides)
+        overrides = list(args.overrides)
+        if args.track:
+            overrides.append(f"race.track={args.track}")
+        cfg = checkpoint_config(Path(args.checkpoint), load_checkpoint(args.checkpoint))
+        race = cfg.task == "race"
+        rollout_overrides = overrides
+        if race:
+            # One episode as long as the rollout, from the track's start pose, as a race is flown.
+            seconds = args.steps * cfg.sim.physics_dt * cfg.sim.substeps
+            rollout_overrides = ["race.start_gate=fixed", f"termination.episode_length_s={seconds}", *overrides]
+        lp = load_policy(args.checkpoint, args.num_envs, device, rollout_overrides)
         if args.export:
             for path in export(lp):
                 print(f"exported {path}")
@@ -50,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         result = rollout(lp, args.steps, recorder)
         if recorder is not None:
             recorder.close()
+        evaluation = None
+        if race and args.eval_episodes > 0:
+            evaluation = evaluate_gates(Path(args.checkpoint), device, args.eval_episodes, overrides)
     except Exception as e:  # noqa: BLE001
         return fail(e)
     ep = result.episodes
@@ -61,6 +82,15 @@ def main(argv: list[str] | None = None) -> int:
         "crashed": result.crashed,
         **{k: ep[k] for k in ("crash_rate", "distance_to_target_mean", "final_distance", "episode_length")},
     }
+    if race:
+        metrics.update(
+            track=lp.env.track.name,
+            gates_passed=result.gates_passed,
+            laps=result.laps,
+            lap_times_s=[round(t, 3) for t in result.lap_times_s],
+        )
+        if evaluation is not None:
+            metrics["random_start_eval"] = evaluation
     for k, v in metrics.items():
         print(f"{k:>26}: {v}")
     if args.rrd:

@@ -319,6 +319,8 @@ class Trainer:
                 f"dist {m['distance_to_target_mean']:.3f}",
                 f"final {m['final_distance']:.3f}",
             ]
+        if "gates_passed_mean" in m:
+            parts.append(f"gates {m['gates_passed_mean']:.2f}")
         parts += [f"std {m['action_std']:.2f}", f"collect {m['collect_s']:.2f}s learn {m['learn_s']:.2f}s"]
         if m["nan_resets"]:
             parts.append(f"nan_resets {int(m['nan_resets'])}")
@@ -326,7 +328,18 @@ class Trainer:
 
     def write_summary(self, checkpoint: Path, interrupted: bool = False) -> dict:
         last = self.history[-1] if self.history else {}
-        keys = ("crash_rate", "distance_to_target_mean", "final_distance", "episode_return", "episode_length")
+        keys = (
+            "crash_rate",
+            "distance_to_target_mean",
+            "final_distance",
+            "episode_return",
+            "episode_length",
+            "gates_passed_mean",
+            "laps_mean",
+            "laps_completed",
+            "lap_time_mean_s",
+            "lap_time_best_s",
+        )
         summary = {
             "task": self.cfg.task,
             "device": describe_device(self.device),
@@ -334,7 +347,7 @@ class Trainer:
             "iterations": self.iteration,
             "env_steps": self.env_steps,
             "wall_clock_s": round(self.wall_s, 2),
-            "final_metrics": {k: last.get(k) for k in keys},
+            "final_metrics": {k: last[k] for k in keys if k in last},
             "nan_resets": sum(h.get("nan_resets", 0.0) for h in self.history),
             "goal": self.goal,
             "checkpoint": str(checkpoint),
@@ -391,10 +404,12 @@ def plot_curves(history: list[dict], path: Path, title: str = "") -> None:
         ("episode_length", "episode length (steps)"),
         ("episode_return", "episode return"),
     ]
+    if "gates_passed_mean" in history[-1]:
+        panels[2] = ("gates_passed_mean", "gates_passed_mean (per episode)")
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
     for ax, (key, label) in zip(axes, panels, strict=True):
         ax.plot(steps, [h.get(key, math.nan) for h in history])
-        if key == "distance_to_target_mean":
+        if key == "distance_to_target_mean" and "gates_passed_mean" not in history[-1]:
             ax.plot(steps, [h.get("final_distance", math.nan) for h in history], label="final_distance")
             ax.legend(fontsize=8)
         ax.set_xlabel("env steps (M)")

@@ -1,0 +1,171 @@
+"""Racing: track loading/validation, the gate reward kernel, random start gates, observations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+import warpquad
+from warpquad.config import ConfigError
+from warpquad.tracks import circle_track, load_track
+
+LEVEL = [1.0, 0.0, 0.0, 0.0]
+
+
+def test_circle_track_matches_recipe():
+    t = load_track("circle")
+    assert len(t.gates) == 8 and t.loop
+    for k, g in enumerate(t.gates):
+        th = math.radians(45 * k)
+        np.testing.assert_allclose(
+            g.position, [3 * math.cos(th), 3 * math.sin(th), 1.5 + 0.5 * math.sin(2 * th)], atol=1e-5
+        )
+        # Facing the counter-clockwise tangent: the gate's x axis is (-sin th, cos th, 0).
+        w, x, y, z = g.quat
+        x_axis = [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)]
+        np.testing.assert_allclose(x_axis, [-math.sin(th), math.cos(th), 0.0], atol=1e-5)
+    gen = circle_track()
+    np.testing.assert_allclose([g.position for g in gen.gates], [g.position for g in t.gates], atol=1e-5)
+
+
+def test_split_s_track():
+    t = load_track("split_s")
+    assert len(t.gates) == 7
+    assert t.gates[3].position[:2] == t.gates[4].position[:2]  # the split-S dive
+    assert t.world_low == [-10.0, -8.0, 0.05] and t.world_high == [14.0, 9.0, 6.0]
+
+
+GOOD = """
+gates:
+  - {position: [0, 0, 1], quat: [1, 0, 0, 0], size: [1, 1]}
+  - {position: [2, 0, 1], quat: [1, 0, 0, 0], size: [1, 1]}
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("gates:\n  - {position: [0, 0, 1]}\n", "at least 2 gates"),
+        (GOOD.replace("[2, 0, 1]", "[2, .nan, 1]"), "must be finite"),
+        (
+            GOOD.replace(
+                "quat: [1, 0, 0, 0], size: [1, 1]}\n  - {position: [2",
+                "quat: [0, 0, 0, 0], size: [1, 1]}\n  - {position: [2",
+            ),
+            "zero-norm quaternion",
+        ),
+        (GOOD.replace("size: [1, 1]}\n  - {position: [2", "size: [1, -1]}\n  - {position: [2"), "must be positive"),
+        (GOOD + "speed_limit: 3\n", "unknown config key 'track.speed_limit'"),
+        (GOOD.replace("position: [2, 0, 1]", "position: [2, 0]"), "needs 3 numbers"),
+        ("gates: [[\n", "malformed YAML"),
+    ],
+)
+def test_loader_rejects_malformed_tracks(tmp_path, text, message):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_track(str(p))
+    load_track(str(_write(tmp_path, GOOD)))  # and the good one loads
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "good.yaml"
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def race_env():
+    return warpquad.make_env("race_circle", num_envs=64, device="cpu")
+
+
+def _place(env, pos, vel=(0.0, 0.0, 0.0)):
+    env.sim.qpos[:] = torch.tensor([*pos, *LEVEL])
+    env.sim.qvel.zero_()
+    env.sim.qvel[:, :3] = torch.tensor(vel)
+
+
+def test_gate_pass_advances_once_without_progress_jump(race_env):
+    env = race_env
+    env.reset()
+    gates = np.array([g.position for g in env.track.gates])
+    # Target gate 1 for every env, drone 0.2 m short of it, moving towards it.
+    env.target_gate[:] = 1
+    start = gates[1] + np.array([0.2, 0.0, 0.0])
+    _place(env, start)
+    env._potential.assign(wp.array(np.full(env.num_envs, -0.2, dtype=np.float32), device="cpu"))
+    env._episode_length.zero_()
+    env._gates_passed.zero_()
+    lo, hi = env.cfg.controller.f_des_g_range
+    hover = 2.0 * (1.0 - lo) / (hi - lo) - 1.0
+    action = torch.tensor([[hover, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1)
+    obs, r, d, _ = env.step(action)
+    pos = env.sim.qpos[:, :3].numpy()
+    # Passed (within 0.5 m): bonus once, target advanced to gate 2, observation shows gate 2.
+    assert (env.target_gate == 2).all() and (env.gates_passed == 1).all()
+    np.testing.assert_allclose(obs["policy"][:, 13:16].numpy(), np.tile(gates[2], (env.num_envs, 1)), atol=1e-6)
+    d_old = np.linalg.norm(pos - gates[1], axis=1)
+    expected = (-d_old - -0.2) - 0.0 + env.cfg.race.gate_bonus + env.cfg.reward.alive
+    np.testing.assert_allclose(r.numpy(), expected, atol=1e-4)
+    # The potential now refers to gate 2: the next step's progress is small, not a jump.
+    _, r2, _, _ = env.step(action)
+    assert (env.gates_passed == 1).all(), "a pass is counted exactly once"
+    d_new = np.linalg.norm(pos - gates[2], axis=1)
+    assert d_new.min() > 1.0  # a naive potential would jump by ~ -d_new here
+    assert np.abs(r2.numpy() - env.cfg.reward.alive).max() < 0.05
+
+
+def test_random_start_gates_cover_every_gate():
+    env = warpquad.make_env("race_circle", num_envs=512, device="cpu")
+    targets = env.target_gate.numpy()
+    assert set(targets.tolist()) == set(range(env.num_gates))
+    gates = np.array([g.position for g in env.track.gates])
+    start = (targets - 1) % env.num_gates
+    dist = np.linalg.norm(env.sim.qpos[:, :3].numpy() - gates[start], axis=1)
+    assert dist.max() <= math.sqrt(3) * env.cfg.race.spawn_pos_noise + 1e-5
+
+
+def test_fixed_start_uses_track_start_pose():
+    env = warpquad.make_env("race_circle", num_envs=16, device="cpu", race__start_gate="fixed")
+    assert (env.target_gate == 0).all()
+    np.testing.assert_allclose(
+        env.sim.qpos[:, :3].numpy(),
+        np.tile(env.track.start_position, (16, 1)),
+        atol=env.cfg.race.spawn_pos_noise + 1e-6,
+    )
+
+
+def test_observation_extensions():
+    env = warpquad.make_env(
+        "race_circle",
+        num_envs=8,
+        race__obs_relative_gate=True,
+        race__obs_next_next_gate=True,
+        race__obs_gate_orientation=True,
+    )
+    obs = env.get_observations()["policy"].numpy()
+    assert obs.shape == (8, 23)
+    gates = np.array([g.position for g in env.track.gates])
+    quats = np.array([g.quat for g in env.track.gates])
+    t = env.target_gate.numpy()
+    pos = env.sim.qpos[:, :3].numpy()
+    np.testing.assert_allclose(obs[:, 13:16], gates[t] - pos, atol=1e-5)
+    np.testing.assert_allclose(obs[:, 16:19], gates[(t + 1) % 8] - pos, atol=1e-5)
+    np.testing.assert_allclose(obs[:, 19:23], quats[t], atol=1e-6)
+
+
+def test_crash_ends_episode_and_counts_gates(race_env):
+    env = race_env
+    env.reset()
+    env.episode_stats()
+    _place(env, [0.0, 0.0, -0.1])  # below the floor
+    env._gates_passed.fill_(3)
+    _, r, d, ex = env.step(torch.zeros(env.num_envs, 4))
+    assert d.all() and not ex["time_outs"].any()
+    assert (env.episode_gates == 3).all() and (env.gates_passed == 0).all()
+    s = env.episode_stats()
+    assert s["crash_rate"] == 1.0 and s["gates_passed_mean"] == 3.0
