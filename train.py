@@ -8,10 +8,20 @@ python train.py --resume runs/hover/2026-12-14_10-00-00
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
 from warpquad.cli import fail, pick_device
+
+
+def _interrupt_on_sigterm() -> None:
+    """SIGTERM (a scheduler's preemption, `kill`) saves a checkpoint like Ctrl-C does."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = new_run_dir(args.log_dir, Path(args.task).stem)
         init_from = Path(args.init_from) if args.init_from else None
         trainer = Trainer(cfg, device, run_dir, resume_from=resume, init_from=init_from)
+        _interrupt_on_sigterm()
         print(f"run directory: {run_dir}  (device {device}, {cfg.num_envs} envs)", flush=True)
         summary = trainer.learn()
     except Exception as e:  # noqa: BLE001 - every error ends as one clear line

@@ -34,7 +34,7 @@ policy:
   obs_normalization: false
 runner:
   num_steps_per_env: 24
-  max_iterations: 250
+  max_iterations: 400
   save_interval: 25
   goal_crash_rate: 0.05
   goal_gates_passed: 3.55

@@ -64,3 +64,22 @@ def test_resume_continues_and_init_from_checks_shapes(tmp_path):
     hover = load_task_config("hover", ["num_envs=8"])
     with pytest.raises(CheckpointError, match="does not fit task 'hover'"):
         Trainer(hover, "cpu", tmp_path / "b", init_from=ckpt_path, quiet=True)
+
+
+def test_race_circle_learns_to_pass_gates(tmp_path):
+    """Stage 3: from ~0 gates (random policy) to >= 1 gate per 8 s episode on the circle track."""
+    cfg = load_task_config(
+        "race_circle",
+        [
+            "runner.max_iterations=60",
+            "runner.stop_at_goal=true",
+            "runner.goal_gates_passed=1.0",
+            "runner.goal_crash_rate=null",
+        ],
+    )
+    trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    summary = trainer.learn()
+    gates = [h["gates_passed_mean"] for h in trainer.history]
+    assert max(gates[:3]) < 0.5, gates
+    assert summary["goal"] is not None, gates
+    assert "gates_passed_mean" in summary["final_metrics"]
