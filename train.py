@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from warpquad.cli import fail, pick_device
+from warpquad.config import ConfigError
 
 
 def _interrupt_on_sigterm() -> None:
@@ -74,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             cfg = load_task_config(args.task, overrides)
             run_dir = new_run_dir(args.log_dir, Path(args.task).stem)
+        if args.track and cfg.task != "race":
+            raise ConfigError(f"--track applies to race tasks, not '{cfg.task}'")
         init_from = Path(args.init_from) if args.init_from else None
         trainer = Trainer(cfg, device, run_dir, resume_from=resume, init_from=init_from)
         _interrupt_on_sigterm()

@@ -355,7 +355,8 @@ class Trainer:
         }
         with open(self.run_dir / "summary.json", "w") as f:
             json.dump(_finite(summary), f, indent=2)
-        plot_curves(self.history, self.run_dir / "curves.png", title=f"{self.run_dir.parent.name} ({summary['device']})")
+        title = f"{self.run_dir.parent.name} ({summary['device']})"
+        plot_curves(self.history, self.run_dir / "curves.png", title=title)
         return summary
 
 
