@@ -7,7 +7,7 @@ crash -5 on a terminating crash, alive +0.1 on every non-terminal step.
 import warp as wp
 
 from warpquad.kernels.math import in_box, is_finite_row, potential
-from warpquad.kernels.stats import record_episode
+from warpquad.kernels.stats import close_step
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -63,18 +63,23 @@ def hover_task(
     else:
         reward += r_alive
 
-    ep_return = episode_return_io[worldid] + reward
-    dist_sum = distance_sum_io[worldid] + dist
-    episode_length_io[worldid] = steps
-    episode_return_io[worldid] = ep_return
-    distance_sum_io[worldid] = dist_sum
-
-    reward_out[worldid] = reward
-    time_out_out[worldid] = wp.where(time_out, 1.0, 0.0)
-    done = crashed or time_out
-    done_out[worldid] = wp.where(done, 1.0, 0.0)
-    if done:
-        record_episode(stats_out, crashed, time_out, dist_sum / float(steps), dist, ep_return, steps, not finite)
+    close_step(
+        worldid,
+        reward,
+        dist,
+        steps,
+        crashed,
+        time_out,
+        crashed,
+        not finite,
+        episode_length_io,
+        episode_return_io,
+        distance_sum_io,
+        reward_out,
+        time_out_out,
+        done_out,
+        stats_out,
+    )
 
 
 @wp.kernel

@@ -10,7 +10,7 @@ kernel) shows the new gate in the same step.
 import warp as wp
 
 from warpquad.kernels.math import in_box, is_finite_row, potential, quat_from_euler_wxyz
-from warpquad.kernels.stats import GATES, LAPS, record_episode, record_lap
+from warpquad.kernels.stats import GATES, LAPS, close_step, record_lap
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -90,19 +90,25 @@ def race_task(
     else:
         reward += r_alive
 
-    ep_return = episode_return_io[worldid] + reward
-    dist_sum = distance_sum_io[worldid] + dist
-    episode_length_io[worldid] = steps
-    episode_return_io[worldid] = ep_return
-    distance_sum_io[worldid] = dist_sum
-
-    reward_out[worldid] = reward
-    time_out_out[worldid] = wp.where(time_out, 1.0, 0.0)
-    done = crashed or time_out or finished
-    done_out[worldid] = wp.where(done, 1.0, 0.0)
+    done = close_step(
+        worldid,
+        reward,
+        dist,
+        steps,
+        crashed or finished,
+        time_out,
+        crashed,
+        not finite,
+        episode_length_io,
+        episode_return_io,
+        distance_sum_io,
+        reward_out,
+        time_out_out,
+        done_out,
+        stats_out,
+    )
     if done:
         episode_gates_out[worldid] = passed  # survives the reset, for per-env evaluation
-        record_episode(stats_out, crashed, time_out, dist_sum / float(steps), dist, ep_return, steps, not finite)
         wp.atomic_add(stats_out, GATES, float(passed))
         wp.atomic_add(stats_out, LAPS, float(passed // num_gates))
 

@@ -43,6 +43,42 @@ STAT_NAMES = (
 
 
 @wp.func
+def close_step(
+    worldid: int,
+    reward: float,
+    dist: float,
+    steps: int,
+    terminated: bool,
+    time_out: bool,
+    crashed: bool,
+    non_finite: bool,
+    # Task state (in and out):
+    episode_length_io: wp.array(dtype=int),
+    episode_return_io: wp.array(dtype=float),
+    distance_sum_io: wp.array(dtype=float),
+    # Data out:
+    reward_out: wp.array(dtype=float),
+    time_out_out: wp.array(dtype=float),
+    done_out: wp.array(dtype=float),
+    stats_out: wp.array(dtype=float),
+) -> bool:
+    """Shared end of a task kernel: per-env accumulators, the step's outputs and, when the
+    episode ends (terminated or timed out), its statistics. Returns whether it ended."""
+    ep_return = episode_return_io[worldid] + reward
+    dist_sum = distance_sum_io[worldid] + dist
+    episode_length_io[worldid] = steps
+    episode_return_io[worldid] = ep_return
+    distance_sum_io[worldid] = dist_sum
+    reward_out[worldid] = reward
+    time_out_out[worldid] = wp.where(time_out, 1.0, 0.0)
+    done = terminated or time_out
+    done_out[worldid] = wp.where(done, 1.0, 0.0)
+    if done:
+        record_episode(stats_out, crashed, time_out, dist_sum / float(steps), dist, ep_return, steps, non_finite)
+    return done
+
+
+@wp.func
 def record_lap(stats: wp.array(dtype=float), lap_time: float):
     """Add one completed lap."""
     wp.atomic_add(stats, LAP_TIME, lap_time)
