@@ -167,5 +167,29 @@ def test_crash_ends_episode_and_counts_gates(race_env):
     _, r, d, ex = env.step(torch.zeros(env.num_envs, 4))
     assert d.all() and not ex["time_outs"].any()
     assert (env.episode_gates == 3).all() and (env.gates_passed == 0).all()
+    logged = {k: float(v) for k, v in ex["log"].items()}
+    assert logged["/episode/gates_passed_mean"] == 3.0 and logged["/episode/crash_rate"] == 1.0
+    assert logged["/episode/lap_time_best_s"] == 0.0  # no lap completed
     s = env.episode_stats()
     assert s["crash_rate"] == 1.0 and s["gates_passed_mean"] == 3.0
+
+
+def test_lap_is_timed_when_the_last_gate_of_a_lap_is_passed(race_env):
+    env = race_env
+    env.reset()
+    env.episode_stats()
+    gates = np.array([g.position for g in env.track.gates])
+    env.target_gate[:] = 3
+    _place(env, gates[3] + np.array([0.0, 0.0, 0.1]))
+    env._potential.fill_(-0.1)
+    env._gates_passed.fill_(env.num_gates - 1)  # this pass completes a lap
+    env._lap_start.zero_()
+    env.episode_length_buf = torch.full((env.num_envs,), 99, dtype=torch.int32)
+    lo, hi = env.cfg.controller.f_des_g_range
+    action = torch.tensor([[2.0 * (1.0 - lo) / (hi - lo) - 1.0, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1)
+    _, _, _, ex = env.step(action)
+    assert (env.gates_passed == env.num_gates).all()
+    # 100 policy steps since the episode (and so the lap) started: 2.0 s.
+    assert float(ex["log"]["/episode/lap_time_best_s"]) == pytest.approx(100 * env.step_dt)
+    s = env.episode_stats()
+    assert s["laps_completed"] == env.num_envs and s["lap_time_mean_s"] == pytest.approx(2.0)

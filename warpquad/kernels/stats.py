@@ -120,8 +120,10 @@ LOG_NAMES = (
     "nan_resets",
     "gates_passed_mean",
     "laps_mean",
+    "lap_time_mean_s",
+    "lap_time_best_s",
 )
-NUM_LOG = 8
+NUM_LOG = 10
 
 
 @wp.kernel
@@ -131,7 +133,9 @@ def episode_log_means(
     # Data out:
     log_out: wp.array(dtype=float),
 ):
-    """Running means over the episodes finished since the statistics were last cleared (one thread)."""
+    """Running means over the episodes finished since the statistics were last cleared (one thread).
+
+    Lap times are 0 until a lap is completed."""
     n = wp.max(stats_in[EPISODES], 1.0)
     log_out[0] = stats_in[CRASHES] / n
     log_out[1] = stats_in[DISTANCE_MEAN] / n
@@ -141,3 +145,6 @@ def episode_log_means(
     log_out[5] = stats_in[NAN_RESETS]
     log_out[6] = stats_in[GATES] / n
     log_out[7] = stats_in[LAPS] / n
+    laps = stats_in[LAP_COUNT]
+    log_out[8] = wp.where(laps > 0.0, stats_in[LAP_TIME] / wp.max(laps, 1.0), 0.0)
+    log_out[9] = wp.where(laps > 0.0, stats_in[BEST_LAP], 0.0)
