@@ -181,15 +181,14 @@ class WarpEnv(VecEnv):
             "episode_length": v["length"] / n if n else math.nan,
             "nan_resets": v["nan_resets"],
         }
-        if isinstance(self, RaceEnv):
-            out["gates_passed_mean"] = v["gates"] / n if n else math.nan
-            out["laps_mean"] = v["laps"] / n if n else math.nan
-            out["laps_completed"] = v["lap_count"]
-            out["lap_time_mean_s"] = v["lap_time"] / v["lap_count"] if v["lap_count"] else math.nan
-            out["lap_time_best_s"] = v["best_lap"] if v["lap_count"] else math.nan
+        out.update(self._task_metrics(v))
         if clear:
             self._clear_stats()
         return out
+
+    def _task_metrics(self, sums: dict[str, float]) -> dict[str, float]:
+        """Task-specific metrics from the statistics sums (none by default)."""
+        return {}
 
     def _clear_stats(self) -> None:
         self._stats_t.zero_()
@@ -258,6 +257,9 @@ class QuadEnv(WarpEnv):
     def _alloc_task_buffers(self) -> None:
         self._motor_cmd = wp.zeros((self.num_envs, 4), dtype=float)
         self._command = wp.zeros(self.num_envs, dtype=wp.vec4)
+        # Both quadcopter tasks: progress potential and the per-episode distance sum.
+        self._potential = wp.zeros(self.num_envs, dtype=float)
+        self._distance_sum = wp.zeros(self.num_envs, dtype=float)
 
     def _launch_command(self) -> None:
         v, c = self.vehicle, self.cfg.controller
@@ -298,11 +300,6 @@ class HoverEnv(QuadEnv):
     """Fly to a fixed target and stay there; 13-d state observation."""
 
     num_obs = 13
-
-    def _alloc_task_buffers(self) -> None:
-        super()._alloc_task_buffers()
-        self._potential = wp.zeros(self.num_envs, dtype=float)
-        self._distance_sum = wp.zeros(self.num_envs, dtype=float)
 
     @property
     def target(self) -> np.ndarray:
@@ -389,11 +386,19 @@ class RaceEnv(QuadEnv):
         self._gate_pos = wp.array([g.position for g in self.track.gates], dtype=wp.vec3)
         self._gate_quat = wp.array([g.quat for g in self.track.gates], dtype=wp.vec4)
         self._target_gate = wp.zeros(n, dtype=int)
-        self._potential = wp.zeros(n, dtype=float)
-        self._distance_sum = wp.zeros(n, dtype=float)
         self._gates_passed = wp.zeros(n, dtype=int)
         self._lap_start = wp.zeros(n, dtype=int)
         self._episode_gates = wp.zeros(n, dtype=int)
+
+    def _task_metrics(self, sums: dict[str, float]) -> dict[str, float]:
+        n, laps = sums["episodes"], sums["lap_count"]
+        return {
+            "gates_passed_mean": sums["gates"] / n if n else math.nan,
+            "laps_mean": sums["laps"] / n if n else math.nan,
+            "laps_completed": laps,
+            "lap_time_mean_s": sums["lap_time"] / laps if laps else math.nan,
+            "lap_time_best_s": sums["best_lap"] if laps else math.nan,
+        }
 
     @property
     def num_gates(self) -> int:

@@ -12,7 +12,7 @@ from rsl_rl.runners import OnPolicyRunner
 from warpquad.config import TaskConfig, apply_overrides, from_dict, to_dict
 from warpquad.env import QuadEnv, RaceEnv, WarpEnv
 from warpquad.tasks import env_from_config
-from warpquad.training import CheckpointError, checkpoint_config, load_checkpoint, make_runner
+from warpquad.training import checkpoint_config, load_checkpoint, load_weights, make_runner
 
 
 @dataclass
@@ -33,10 +33,7 @@ def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[st
     cfg = from_dict(TaskConfig, data)
     env = env_from_config(cfg, device)
     runner = make_runner(env, cfg, device)
-    try:
-        runner.alg.load(ckpt, {"actor": True, "critic": True}, strict=True)
-    except RuntimeError as e:
-        raise CheckpointError(f"{path} does not fit task '{cfg.task}': {str(e).splitlines()[0]}") from None
+    load_weights(runner.alg, ckpt, path, env, cfg.task, optimizer=False)
     return LoadedPolicy(cfg, env, runner, runner.get_inference_policy(device), path)
 
 
@@ -63,6 +60,7 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
     gates_total = 0
     lap_times: list[float] = []
     lap_start = 0
+    d0 = False
     if recorder is not None and isinstance(env, QuadEnv):
         if race:
             recorder.log_world_box(env.track.world_low, env.track.world_high)

@@ -105,6 +105,17 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
+def load_weights(alg: Any, ckpt: dict, path: Path, env: WarpEnv, task: str, optimizer: bool) -> None:
+    """Load a checkpoint's actor and critic (and optimizer) into PPO; a shape mismatch is one line."""
+    try:
+        alg.load(ckpt, {"actor": True, "critic": True, "optimizer": optimizer}, strict=True)
+    except RuntimeError as e:
+        raise CheckpointError(
+            f"{path} does not fit task '{task}' (obs {env.num_obs}, actions {env.num_actions}): "
+            f"{str(e).splitlines()[0]}"
+        ) from None
+
+
 def latest_checkpoint(run_dir: Path) -> Path:
     """The highest-iteration model_<it>.pt of a run directory."""
     ckpts = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
@@ -202,13 +213,7 @@ class Trainer:
 
     def _load(self, path: Path, optimizer: bool) -> dict:
         ckpt = load_checkpoint(path)
-        try:
-            self.alg.load(ckpt, {"actor": True, "critic": True, "optimizer": optimizer}, strict=True)
-        except RuntimeError as e:
-            raise CheckpointError(
-                f"{path} does not fit task '{self.cfg.task}' (obs {self.env.num_obs}, actions "
-                f"{self.env.num_actions}): {str(e).splitlines()[0]}"
-            ) from None
+        load_weights(self.alg, ckpt, path, self.env, self.cfg.task, optimizer)
         return ckpt
 
     # -- checkpoints -----------------------------------------------------------------------
