@@ -1,10 +1,11 @@
-"""Env throughput: the full warpquad env step against raw mujoco-warp stepping.
+"""Env throughput: the full warpquad env step against raw mujoco-warp stepping and the ceiling.
 
-Both sides use the same MJCF, options, substeps, num_envs and device, and both are replayed
-Warp graphs; "raw" is substeps x `mjw.step` with a constant wrench in xfrc_applied, "env" is
-`env.step(actions)` (action copy, controller + physics substeps, task, reset and observation
-kernels, the returned copies). Timings alternate between the two, and the table reports
-medians over repeats.
+All sides use the same substeps, num_envs and device, and all are replayed Warp graphs: "raw"
+is substeps x `mjw.step` of the same MJCF and options with a constant wrench in xfrc_applied;
+"env" is `env.step(actions)` (action copy, controller + physics substeps, the fused
+task/reset/observation kernel, the returned copies); "fused" is the hand-written single-kernel
+quadrotor step of `bench/fused_quad.py` (the ceiling of a specialised simulator). Timings
+alternate between the sides, and the table reports medians over repeats.
 
     python bench/throughput.py --device cpu --num-envs 1024 4096 16384
     python bench/throughput.py --device cuda --num-envs 1024 16384 131072 1048576
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+from collections.abc import Callable
 import time
 
 import mujoco_warp as mjw
@@ -22,6 +24,12 @@ import torch
 import warp as wp
 
 import warpquad
+import warpquad.env
+
+try:  # run as a script (bench/ on sys.path) or as a module
+    from fused_quad import fused_quad_step
+except ImportError:
+    from bench.fused_quad import fused_quad_step
 
 
 def _time(fn, iters: int, sync) -> float:
@@ -52,15 +60,22 @@ def bench(task: str, device: str, num_envs: int, iters: int, repeats: int) -> di
 
     raw = sim.capture(raw_launches)
     step = lambda: env.step(actions)  # noqa: E731
+    sides = {"raw": raw, "env": step}
+    if hasattr(env, "vehicle"):
+        sides["fused"] = _fused_step(env)
     sync = sim.synchronize
     for _ in range(3):
-        raw()
-        step()
-    raw_t, env_t = [], []
+        for fn in sides.values():
+            fn()
+    times: dict[str, list[float]] = {k: [] for k in sides}
     for _ in range(repeats):
-        raw_t.append(_time(raw, iters, sync))
-        env_t.append(_time(step, iters, sync))
-    raw_med, env_med = statistics.median(raw_t), statistics.median(env_t)
+        for k, fn in sides.items():
+            times[k].append(_time(fn, iters, sync))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    raw_med, env_med = med["raw"], med["env"]
+    fused = {}
+    if "fused" in med:
+        fused = {"fused_env_steps_per_s": num_envs / med["fused"], "env_over_fused_time": env_med / med["fused"]}
     return {
         "task": task,
         "device": device,
@@ -70,7 +85,30 @@ def bench(task: str, device: str, num_envs: int, iters: int, repeats: int) -> di
         "env_steps_per_s": num_envs / env_med,
         "physics_steps_per_s": num_envs * env.substeps / env_med,
         "env_over_raw_time": env_med / raw_med,
+        **fused,
     }
+
+
+def _fused_step(env: warpquad.env.QuadEnv) -> Callable[[], None]:
+    """A graph of the hand-fused quadrotor kernel over the env's batch, hovering from rest."""
+    v, c, n = env.vehicle, env.cfg.controller, env.num_envs
+    with wp.ScopedDevice(env.wp_device):
+        command = wp.full(n, wp.vec4(v.mass * v.gravity, 0.0, 0.0, 0.0), dtype=wp.vec4)
+        pos = wp.full(n, wp.vec3(0.0, 0.0, 1.0), dtype=wp.vec3)
+        vel = wp.zeros(n, dtype=wp.vec3)
+        quat = wp.full(n, wp.vec4(1.0, 0.0, 0.0, 0.0), dtype=wp.vec4)
+        omega = wp.zeros(n, dtype=wp.vec3)
+
+    def launch() -> None:
+        wp.launch(
+            fused_quad_step,
+            n,
+            inputs=[env.substeps, env.physics_dt, v.mass, v.gravity, wp.vec3(*v.inertia), v.arm_d,
+                    v.yaw_torque_coeff, v.max_thrust, wp.vec3(*c.kp), command],
+            outputs=[pos, vel, quat, omega],
+        )
+
+    return env.sim.capture(launch)
 
 
 def main() -> None:
@@ -92,14 +130,16 @@ def main() -> None:
         f"{getattr(mjw, '__version__', '4.x')}, medians of {args.repeats} x {args.iters} steps"
     )
     print(
-        f"{'num_envs':>9} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | {'physics steps/s':>15} | env/raw time"
+        f"{'num_envs':>9} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | {'physics steps/s':>15} | "
+        f"env/raw time | {'fused-kernel env-steps/s':>24} | env/fused time"
     )
     for n in args.num_envs:
         r = bench(args.task, args.device, n, args.iters, args.repeats)
         r["device_name"] = name
         print(
             f"{n:>9} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
-            f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:.3f}x",
+            f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:>11.3f}x | "
+            f"{r.get('fused_env_steps_per_s', float('nan')):>24,.0f} | {r.get('env_over_fused_time', float('nan')):.1f}x",
             flush=True,
         )
         if args.json:

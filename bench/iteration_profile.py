@@ -1,0 +1,123 @@
+"""Where the time of one PPO iteration goes: env stepping, policy inference, returns, update.
+
+Runs the trainer's own loop (`warpquad.training.Trainer`) for a few iterations and times each
+phase separately. On CUDA every phase boundary synchronizes the device so that time is charged
+to the phase that queued the work (the synchronizations themselves cost a little, so the sum
+is slightly above a free-running iteration, which is printed too). Medians over iterations,
+the first (warm-up) iterations dropped.
+
+    python bench/iteration_profile.py --task hover --device cpu
+    python bench/iteration_profile.py --task race_circle --device cuda --set num_envs=16384
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import warp as wp
+
+from warpquad.config import load_task_config
+from warpquad.training import Trainer
+
+
+def profile(task: str, device: str, overrides: list[str], iters: int, warmup: int) -> dict:
+    cfg = load_task_config(task, overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        tr = Trainer(cfg, device, Path(tmp), quiet=True)
+        env, alg = tr.env, tr.alg
+        sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else (lambda: None)
+        obs = env.get_observations()
+        alg.train_mode()
+        rows = []
+        for it in range(warmup + iters):
+            t_env = t_pol = 0.0
+            sync()
+            t0 = time.perf_counter()
+            with torch.inference_mode():
+                for _ in range(cfg.runner.num_steps_per_env):
+                    a = time.perf_counter()
+                    actions = alg.act(obs)
+                    sync()
+                    b = time.perf_counter()
+                    obs, rew, dones, extras = env.step(actions)
+                    sync()
+                    c = time.perf_counter()
+                    alg.process_env_step(obs, rew, dones, extras)
+                    sync()
+                    t_pol += (b - a) + (time.perf_counter() - c)
+                    t_env += c - b
+                r0 = time.perf_counter()
+                alg.compute_returns(obs)
+                sync()
+            u0 = time.perf_counter()
+            alg.update()
+            sync()
+            u1 = time.perf_counter()
+            env.episode_stats(clear=True)
+            t_it = time.perf_counter() - t0
+            if it >= warmup:
+                rows.append(
+                    {"env": t_env, "policy": t_pol, "returns": u0 - r0, "update": u1 - u0, "iteration": t_it}
+                )
+        # One free-running iteration block (no per-phase syncs) for comparison.
+        sync()
+        t0 = time.perf_counter()
+        tr.learn(num_iterations=iters)
+        sync()
+        free = (time.perf_counter() - t0) / iters
+    med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    n = cfg.num_envs * cfg.runner.num_steps_per_env
+    return {
+        "task": task,
+        "device": device,
+        "num_envs": cfg.num_envs,
+        "steps_per_env": cfg.runner.num_steps_per_env,
+        "mini_batches": cfg.ppo.num_mini_batches,
+        "epochs": cfg.ppo.num_learning_epochs,
+        "transitions": n,
+        "median_s": med,
+        "free_running_iteration_s": free,
+        "env_steps_per_s_free": n / free,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="hover")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--iters", type=int, default=5)
+    p.add_argument("--warmup", type=int, default=2)
+    p.add_argument("--json", default=None, help="append the result as a JSON line to this file")
+    args = p.parse_args()
+    wp.config.quiet = True
+    r = profile(args.task, args.device, args.overrides, args.iters, args.warmup)
+    m = r["median_s"]
+    name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu, {torch.get_num_threads()} threads"
+    print(
+        f"{r['task']} on {args.device} [{name}]: {r['num_envs']} envs x {r['steps_per_env']} steps = "
+        f"{r['transitions']:,} transitions, {r['epochs']} epochs x {r['mini_batches']} minibatches "
+        f"(medians of {args.iters} iterations, s)"
+    )
+    total = sum(m[k] for k in ("env", "policy", "returns", "update"))
+    print(f"{'phase':<22} {'s/iter':>8} {'share':>7}")
+    for k, label in (("env", "rollout: env.step"), ("policy", "rollout: policy+storage"), ("returns", "returns (GAE)"),
+                     ("update", "PPO update")):
+        print(f"{label:<22} {m[k]:>8.3f} {m[k] / total:>7.1%}")
+    print(f"{'sum (synced phases)':<22} {total:>8.3f}")
+    print(f"{'free-running iteration':<22} {r['free_running_iteration_s']:>8.3f}  "
+          f"({r['env_steps_per_s_free'] / 1e3:,.0f}k env steps/s incl. PPO)")
+    if args.json:
+        r["device_name"] = name
+        with open(args.json, "a") as f:
+            f.write(json.dumps(r) + "\n")
+
+
+if __name__ == "__main__":
+    main()
