@@ -62,10 +62,14 @@ def fused_quad_step(
         # Rate loop with feedback linearisation, then the X mixer and motor limits.
         jw = wp.cw_mul(inertia, w)
         u = wp.cw_mul(kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, jw)
-        t0 = wp.clamp(0.25 * c[0] - u[0] / (4.0 * arm_d) - u[1] / (4.0 * arm_d) + u[2] / (4.0 * yaw_coeff), 0.0, max_thrust)
-        t1 = wp.clamp(0.25 * c[0] - u[0] / (4.0 * arm_d) + u[1] / (4.0 * arm_d) - u[2] / (4.0 * yaw_coeff), 0.0, max_thrust)
-        t2 = wp.clamp(0.25 * c[0] + u[0] / (4.0 * arm_d) + u[1] / (4.0 * arm_d) + u[2] / (4.0 * yaw_coeff), 0.0, max_thrust)
-        t3 = wp.clamp(0.25 * c[0] + u[0] / (4.0 * arm_d) - u[1] / (4.0 * arm_d) - u[2] / (4.0 * yaw_coeff), 0.0, max_thrust)
+        thrust = 0.25 * c[0]
+        ux = u[0] / (4.0 * arm_d)
+        uy = u[1] / (4.0 * arm_d)
+        uz = u[2] / (4.0 * yaw_coeff)
+        t0 = wp.clamp(thrust - ux - uy + uz, 0.0, max_thrust)
+        t1 = wp.clamp(thrust - ux + uy - uz, 0.0, max_thrust)
+        t2 = wp.clamp(thrust + ux + uy + uz, 0.0, max_thrust)
+        t3 = wp.clamp(thrust + ux - uy - uz, 0.0, max_thrust)
         torque = wp.vec3(arm_d * (-t0 - t1 + t2 + t3), arm_d * (-t0 + t1 + t2 - t3), yaw_coeff * (t0 - t1 + t2 - t3))
         # Free rigid body: body-frame Euler equations, world-frame translation.
         dw = wp.cw_div(torque - wp.cross(w, jw), inertia)

@@ -62,9 +62,7 @@ def profile(task: str, device: str, overrides: list[str], iters: int, warmup: in
             env.episode_stats(clear=True)
             t_it = time.perf_counter() - t0
             if it >= warmup:
-                rows.append(
-                    {"env": t_env, "policy": t_pol, "returns": u0 - r0, "update": u1 - u0, "iteration": t_it}
-                )
+                rows.append({"env": t_env, "policy": t_pol, "returns": u0 - r0, "update": u1 - u0, "iteration": t_it})
         # One free-running iteration block (no per-phase syncs) for comparison.
         sync()
         t0 = time.perf_counter()
@@ -107,12 +105,18 @@ def main() -> None:
     )
     total = sum(m[k] for k in ("env", "policy", "returns", "update"))
     print(f"{'phase':<22} {'s/iter':>8} {'share':>7}")
-    for k, label in (("env", "rollout: env.step"), ("policy", "rollout: policy+storage"), ("returns", "returns (GAE)"),
-                     ("update", "PPO update")):
+    for k, label in (
+        ("env", "rollout: env.step"),
+        ("policy", "rollout: policy+storage"),
+        ("returns", "returns (GAE)"),
+        ("update", "PPO update"),
+    ):
         print(f"{label:<22} {m[k]:>8.3f} {m[k] / total:>7.1%}")
     print(f"{'sum (synced phases)':<22} {total:>8.3f}")
-    print(f"{'free-running iteration':<22} {r['free_running_iteration_s']:>8.3f}  "
-          f"({r['env_steps_per_s_free'] / 1e3:,.0f}k env steps/s incl. PPO)")
+    print(
+        f"{'free-running iteration':<22} {r['free_running_iteration_s']:>8.3f}  "
+        f"({r['env_steps_per_s_free'] / 1e3:,.0f}k env steps/s incl. PPO)"
+    )
     if args.json:
         r["device_name"] = name
         with open(args.json, "a") as f:

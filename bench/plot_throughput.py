@@ -1,6 +1,6 @@
 """Plot env throughput against num_envs from `bench/throughput.py --json` files, one panel per device.
 
-    python bench/plot_throughput.py results/throughput_cpu.jsonl results/throughput_cuda.jsonl -o docs/throughput.png
+python bench/plot_throughput.py results/throughput_cpu.jsonl results/throughput_cuda.jsonl -o docs/throughput.png
 """
 
 from __future__ import annotations

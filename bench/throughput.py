@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
-from collections.abc import Callable
 import time
+from collections.abc import Callable
 
 import mujoco_warp as mjw
 import torch
@@ -103,8 +104,18 @@ def _fused_step(env: warpquad.env.QuadEnv) -> Callable[[], None]:
         wp.launch(
             fused_quad_step,
             n,
-            inputs=[env.substeps, env.physics_dt, v.mass, v.gravity, wp.vec3(*v.inertia), v.arm_d,
-                    v.yaw_torque_coeff, v.max_thrust, wp.vec3(*c.kp), command],
+            inputs=[
+                env.substeps,
+                env.physics_dt,
+                v.mass,
+                v.gravity,
+                wp.vec3(*v.inertia),
+                v.arm_d,
+                v.yaw_torque_coeff,
+                v.max_thrust,
+                wp.vec3(*c.kp),
+                command,
+            ],
             outputs=[pos, vel, quat, omega],
         )
 
@@ -139,7 +150,7 @@ def main() -> None:
         print(
             f"{n:>9} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
             f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:>11.3f}x | "
-            f"{r.get('fused_env_steps_per_s', float('nan')):>24,.0f} | {r.get('env_over_fused_time', float('nan')):.1f}x",
+            f"{r.get('fused_env_steps_per_s', math.nan):>24,.0f} | {r.get('env_over_fused_time', math.nan):.1f}x",
             flush=True,
         )
         if args.json:

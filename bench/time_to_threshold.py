@@ -79,8 +79,9 @@ def main() -> None:
         while pending or running:
             while pending and len(running) < args.parallel:
                 seed = pending.pop(0)
-                running.append((seed, *launch(args.task, args.device, seed, args.overrides, args.max_iterations,
-                                              log_dir)))
+                running.append(
+                    (seed, *launch(args.task, args.device, seed, args.overrides, args.max_iterations, log_dir))
+                )
             seed, proc, log = running.pop(0)
             proc.wait()
             log.close()
@@ -88,8 +89,10 @@ def main() -> None:
         elapsed = time.perf_counter() - t0
 
     label = args.label or " ".join(args.overrides) or "default"
-    print(f"{args.task} on {args.device} [{rows[0].get('device_name', '?')}], setting: {label}, "
-          f"{'parallel ' + str(args.parallel) if args.parallel > 1 else 'one run at a time'}")
+    print(
+        f"{args.task} on {args.device} [{rows[0].get('device_name', '?')}], setting: {label}, "
+        f"{'parallel ' + str(args.parallel) if args.parallel > 1 else 'one run at a time'}"
+    )
     print(f"{'seed':>4} | {'goal env steps':>14} | {'goal wall s':>11} | {'iters':>5} | final metrics")
     for r in rows:
         if "error" in r:
@@ -107,14 +110,28 @@ def main() -> None:
             "median_goal_env_steps": statistics.median(r["goal_env_steps"] for r in rows),
             "median_goal_wall_s": statistics.median(r["goal_wall_s"] for r in rows),
         }
-        print(f"median: {med['median_goal_env_steps'] / 1e6:.2f}M env steps, {med['median_goal_wall_s']:.1f} s "
-              f"({len(rows)} seeds, {elapsed:.0f} s for the whole benchmark)")
+        print(
+            f"median: {med['median_goal_env_steps'] / 1e6:.2f}M env steps, {med['median_goal_wall_s']:.1f} s "
+            f"({len(rows)} seeds, {elapsed:.0f} s for the whole benchmark)"
+        )
     else:
         print(f"goal reached in {len(reached)} of {len(rows)} seeds")
     if args.json:
         with open(args.json, "a") as f:
-            f.write(json.dumps({"task": args.task, "device": args.device, "label": label, "overrides": args.overrides,
-                                "parallel": args.parallel, "rows": rows, **med}) + "\n")
+            f.write(
+                json.dumps(
+                    {
+                        "task": args.task,
+                        "device": args.device,
+                        "label": label,
+                        "overrides": args.overrides,
+                        "parallel": args.parallel,
+                        "rows": rows,
+                        **med,
+                    }
+                )
+                + "\n"
+            )
 
 
 if __name__ == "__main__":
