@@ -3,8 +3,8 @@
 Runs the trainer's own loop (`warpquad.training.Trainer`) for a few iterations and times each
 phase separately. On CUDA every phase boundary synchronizes the device so that time is charged
 to the phase that queued the work (the synchronizations themselves cost a little, so the sum
-is slightly above a free-running iteration, which is printed too). Medians over iterations,
-the first (warm-up) iterations dropped.
+is slightly above a free-running iteration of the trainer, which is printed too). Medians over
+iterations, the first (warm-up) iterations dropped.
 
     python bench/iteration_profile.py --task hover --device cpu
     python bench/iteration_profile.py --task race_circle --device cuda --set num_envs=16384
@@ -39,7 +39,7 @@ def profile(task: str, device: str, overrides: list[str], iters: int, warmup: in
             t_env = t_pol = 0.0
             sync()
             t0 = time.perf_counter()
-            with torch.inference_mode():
+            with torch.inference_mode(), tr.rollout_threads():
                 for _ in range(cfg.runner.num_steps_per_env):
                     a = time.perf_counter()
                     actions = alg.act(obs)
@@ -63,12 +63,9 @@ def profile(task: str, device: str, overrides: list[str], iters: int, warmup: in
             t_it = time.perf_counter() - t0
             if it >= warmup:
                 rows.append({"env": t_env, "policy": t_pol, "returns": u0 - r0, "update": u1 - u0, "iteration": t_it})
-        # One free-running iteration block (no per-phase syncs) for comparison.
-        sync()
-        t0 = time.perf_counter()
-        tr.learn(num_iterations=iters)
-        sync()
-        free = (time.perf_counter() - t0) / iters
+        # Free-running iterations (no per-phase syncs) of the trainer itself, for comparison.
+        tr.learn(num_iterations=warmup + iters)
+        free = statistics.median(h["collect_s"] + h["learn_s"] for h in tr.history[warmup:])
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     n = cfg.num_envs * cfg.runner.num_steps_per_env
     return {

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -26,6 +27,7 @@ import warp as wp
 
 import warpquad
 import warpquad.env
+from warpquad.sim import Shard, Simulator
 
 try:  # run as a script (bench/ on sys.path) or as a module
     from fused_quad import fused_quad_step
@@ -42,24 +44,23 @@ def _time(fn, iters: int, sync) -> float:
     return (time.perf_counter() - t) / iters
 
 
-def bench(task: str, device: str, num_envs: int, iters: int, repeats: int) -> dict:
-    env = warpquad.make_env(task, num_envs=num_envs, device=device)
+def bench(task: str, device: str, num_envs: int, iters: int, repeats: int, overrides: dict) -> dict:
+    env = warpquad.make_env(task, num_envs=num_envs, device=device, **overrides)
     sim = env.sim
     actions = torch.zeros(num_envs, env.num_actions, device=env.device)
 
-    # Raw: a separate Data of the same size, substeps x mjw.step, constant hover wrench.
-    with wp.ScopedDevice(sim.wp_device):
-        raw_data = mjw.make_data(sim.mjm, nworld=num_envs, nconmax=0, njmax=0)
-        wp.copy(raw_data.qpos, sim.data.qpos)
-        if hasattr(env, "vehicle"):
-            xf = wp.to_torch(raw_data.xfrc_applied)
-            xf[:, env.vehicle.body_id, 2] = env.vehicle.mass * env.vehicle.gravity
+    # Raw: a second simulator of the same size and shards, substeps x mjw.step, constant hover wrench.
+    raw_sim = Simulator(sim.mjm, num_envs, device, env.physics_dt, num_shards=env.num_shards)
+    raw_sim.qpos.copy_(sim.qpos)
+    if hasattr(env, "vehicle"):
+        xf = wp.to_torch(raw_sim.data.xfrc_applied)
+        xf[:, env.vehicle.body_id, 2] = env.vehicle.mass * env.vehicle.gravity
 
-    def raw_launches() -> None:
+    def raw_launches(s: Shard) -> None:
         for _ in range(env.substeps):
-            mjw.step(sim.model, raw_data)
+            raw_sim.step(s)
 
-    raw = sim.capture(raw_launches)
+    raw = raw_sim.capture(raw_launches)
     step = lambda: env.step(actions)  # noqa: E731
     sides = {"raw": raw, "env": step}
     if hasattr(env, "vehicle"):
@@ -82,6 +83,7 @@ def bench(task: str, device: str, num_envs: int, iters: int, repeats: int) -> di
         "device": device,
         "num_envs": num_envs,
         "substeps": env.substeps,
+        "threads": env.num_shards,
         "raw_env_steps_per_s": num_envs / raw_med,
         "env_steps_per_s": num_envs / env_med,
         "physics_steps_per_s": num_envs * env.substeps / env_med,
@@ -119,7 +121,7 @@ def _fused_step(env: warpquad.env.QuadEnv) -> Callable[[], None]:
             outputs=[pos, vel, quat, omega],
         )
 
-    return env.sim.capture(launch)
+    return env.sim.capture(lambda s: launch())
 
 
 def main() -> None:
@@ -129,26 +131,27 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 16384])
     p.add_argument("--iters", type=int, default=20, help="steps per timing")
     p.add_argument("--repeats", type=int, default=5, help="timings per side (median reported)")
+    p.add_argument("--threads", type=int, default=None, help="CPU: world shards/threads (default: the config's)")
     p.add_argument("--json", default=None, help="append results as JSON lines to this file")
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
-    name = (
-        torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({torch.get_num_threads()} threads)"
-    )
+    name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({os.cpu_count()} cores)"
     print(
         f"task {args.task}, device {args.device} [{name}], warp {wp.__version__}, mujoco-warp "
         f"{getattr(mjw, '__version__', '4.x')}, medians of {args.repeats} x {args.iters} steps"
     )
     print(
-        f"{'num_envs':>9} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | {'physics steps/s':>15} | "
+        f"{'num_envs':>9} | {'threads':>7} | {'raw mjw env-steps/s':>20} | {'env steps/s':>12} | "
+        f"{'physics steps/s':>15} | "
         f"env/raw time | {'fused-kernel env-steps/s':>24} | env/fused time"
     )
     for n in args.num_envs:
-        r = bench(args.task, args.device, n, args.iters, args.repeats)
+        overrides = {} if args.threads is None else {"sim__cpu_threads": args.threads}
+        r = bench(args.task, args.device, n, args.iters, args.repeats, overrides)
         r["device_name"] = name
         print(
-            f"{n:>9} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
+            f"{n:>9} | {r['threads']:>7} | {r['raw_env_steps_per_s']:>20,.0f} | {r['env_steps_per_s']:>12,.0f} | "
             f"{r['physics_steps_per_s']:>15,.0f} | {r['env_over_raw_time']:>11.3f}x | "
             f"{r.get('fused_env_steps_per_s', math.nan):>24,.0f} | {r.get('env_over_fused_time', math.nan):.1f}x",
             flush=True,

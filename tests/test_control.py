@@ -11,30 +11,20 @@ from warpquad.config import ControllerConfig
 
 
 def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray):
-    """The two controller kernels (action decoding, then one substep of the rate loop)."""
-    from warpquad.kernels.control import ctbr_command, ctbr_controller
+    """One substep of the controller kernel (action decoding, rate loop, mixer)."""
+    from warpquad.kernels.control import ctbr_controller
 
     n = qpos.shape[0]
-    command = wp.zeros(n, dtype=wp.vec4, device="cpu")
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device="cpu")
     motor = wp.zeros((n, 4), dtype=float, device="cpu")
     wp.launch(
-        ctbr_command,
+        ctbr_controller,
         n,
         inputs=[
             vehicle.mass,
             vehicle.gravity,
             wp.vec2(*ctrl.f_des_g_range),
             wp.vec3(*ctrl.rate_limit_rad_s),
-            wp.array(action.astype(np.float32), device="cpu"),
-        ],
-        outputs=[command],
-        device="cpu",
-    )
-    wp.launch(
-        ctbr_controller,
-        n,
-        inputs=[
             vehicle.body_id,
             wp.vec3(*vehicle.inertia),
             vehicle.arm_d,
@@ -43,7 +33,7 @@ def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.
             wp.vec3(*ctrl.kp),
             wp.array(qpos.astype(np.float32), device="cpu"),
             wp.array(qvel.astype(np.float32), device="cpu"),
-            command,
+            wp.array(action.astype(np.float32), device="cpu"),
         ],
         outputs=[xfrc, motor],
         device="cpu",
@@ -83,7 +73,6 @@ def _one_physics_step(env, action: list[float]) -> np.ndarray:
     env.sim.qvel.zero_()
     env._action_t[:] = torch.tensor(action)
     with wp.ScopedDevice("cpu"):
-        env._launch_command()
         env._launch_control()
         env.sim.step()
     return env.sim.qvel[0, 3:6].numpy().copy()
@@ -114,7 +103,6 @@ def test_hover_thrust_holds_altitude(hover_env):
     env._action_t[:] = torch.tensor([a_thrust, 0.0, 0.0, 0.0])
     start = env.sim.qpos[:, :3].clone()
     with wp.ScopedDevice("cpu"):
-        env._launch_command()
         for _ in range(int(round(1.0 / env.physics_dt))):
             env._launch_control()
             env.sim.step()

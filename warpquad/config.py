@@ -35,10 +35,17 @@ class SimConfig:
     """Physics substeps per policy step; step_dt = physics_dt * substeps (0.02 s = 50 Hz)."""
     use_graph: bool = True
     """Capture the whole env step as one Warp graph and replay it (False: launch eagerly, for debugging)."""
+    cpu_threads: int = 0
+    """CPU only: split the worlds into this many shards, each replayed as its own graph by its own
+    thread (Warp runs a CPU kernel on one thread). 0: one per core, at most 8; 1: no split."""
+    min_worlds_per_thread: int = 256
+    """CPU only: fewer worlds than this per shard are not split further (threads cost ~0.1 ms a step)."""
 
     def __post_init__(self) -> None:
         _require(self.physics_dt > 0, "sim.physics_dt", "must be > 0")
         _require(self.substeps >= 1, "sim.substeps", "must be >= 1")
+        _require(self.cpu_threads >= 0, "sim.cpu_threads", "must be >= 0")
+        _require(self.min_worlds_per_thread >= 1, "sim.min_worlds_per_thread", "must be >= 1")
 
 
 @dataclass
@@ -245,7 +252,11 @@ class RunnerConfig:
     goal_gates_passed: float | None = None
     """Goal: an iteration's mean gates passed per episode at or above this (race)."""
     goal_window: int = 3
-    """Goal metrics are averaged over this many last iterations."""
+    """Goal metrics are averaged over at least this many last iterations..."""
+    goal_min_episodes: int = 500
+    """...and over as many more as it takes to cover this many finished episodes (weighted by
+    episodes), so that a small batch, which ends few episodes per iteration, is judged on as
+    much evidence as a large one (4,096 envs end ~250 episodes per iteration)."""
     stop_at_goal: bool = False
     """Stop training at the first iteration that meets every goal condition."""
 

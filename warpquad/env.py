@@ -2,11 +2,13 @@
 
 One `step(actions)`:
   actions -> action buffer (shared by torch and Warp)
-  -> substeps x (controller kernel, mujoco-warp step)
-  -> task kernel (reward, termination, time-out, episode statistics)
-  -> masked reset kernel (done envs only) -> observation kernel
-all replayed as one Warp graph; the returned tensors are copies, so rsl-rl's rollout storage,
-which keeps the previous observation across the next step, is never overwritten.
+  -> substeps x (controller kernel: action decoding + rate loop, mujoco-warp step)
+  -> one post-physics kernel: reward, termination, time-out and episode statistics, the reset
+     of envs whose episode ended, the observation
+  -> running means of the episode statistics (one thread)
+all replayed as one Warp graph (on the CPU, one graph per world shard, replayed by parallel
+threads); the returned tensors are copies, so rsl-rl's rollout storage, which keeps the
+previous observation across the next step, is never overwritten.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from warpquad.kernels import control, reset
 from warpquad.kernels import hover as hover_k
 from warpquad.kernels import race as race_k
 from warpquad.kernels import stats as stats_k
-from warpquad.sim import Simulator
+from warpquad.sim import Shard, Simulator, num_cpu_shards
 from warpquad.tracks import Track, load_track
 from warpquad.vehicle import load_vehicle
 
@@ -53,7 +55,9 @@ class WarpEnv(VecEnv):
         self.substeps = cfg.sim.substeps
         self.step_dt = self.physics_dt * self.substeps
         self.max_episode_length = int(round(cfg.termination.episode_length_s / self.step_dt))
-        self.sim = Simulator(self._mjcf(), self.num_envs, device, self.physics_dt)
+        shards = num_cpu_shards(self.num_envs, cfg.sim.cpu_threads, cfg.sim.min_worlds_per_thread)
+        self.sim = Simulator(self._mjcf(), self.num_envs, device, self.physics_dt, num_shards=shards)
+        self.num_shards = len(self.sim.shards)
         self.device = torch.device(device)
         self.wp_device = self.sim.wp_device
         n = self.num_envs
@@ -67,7 +71,9 @@ class WarpEnv(VecEnv):
             self._episode_length = wp.zeros(n, dtype=int)
             self._episode_return = wp.zeros(n, dtype=float)
             self._rng = wp.zeros(n, dtype=wp.uint32)
-            self._stats = wp.zeros(stats_k.NUM_STATS, dtype=float)
+            # One block of statistics per shard: shards run in parallel threads, and the CPU's
+            # atomics are plain adds.
+            self._stats = wp.zeros(self.num_shards * stats_k.NUM_STATS, dtype=float)
             self._log = wp.zeros(stats_k.NUM_LOG, dtype=float)
             self._alloc_task_buffers()
             wp.launch(reset.rng_init, n, inputs=[cfg.seed], outputs=[self._rng])
@@ -79,13 +85,13 @@ class WarpEnv(VecEnv):
         self._time_out_t = wp.to_torch(self._time_out)
         self._done_t = wp.to_torch(self._done)
         self._episode_length_t = wp.to_torch(self._episode_length)
-        self._stats_t = wp.to_torch(self._stats)
+        self._stats_t = wp.to_torch(self._stats).view(self.num_shards, stats_k.NUM_STATS)
         log_t = wp.to_torch(self._log)
         # Running means over the episodes finished since the last `episode_stats()` call.
         self._log_views = {f"/episode/{k}": log_t[i] for i, k in enumerate(stats_k.LOG_NAMES)}
 
         self.reset()
-        self._step_graph = self.sim.capture(self._step_launches, use_graph=cfg.sim.use_graph)
+        self._step_graph = self.sim.capture(self._step_launches, cfg.sim.use_graph, epilogue=self._launch_log)
         # Capturing ran the step (a warm-up to load modules, and on the CPU the capture itself):
         # start from fresh episodes with the RNG re-seeded, so a seed fully determines a run.
         with wp.ScopedDevice(self.wp_device):
@@ -102,36 +108,47 @@ class WarpEnv(VecEnv):
     def _alloc_task_buffers(self) -> None:
         """Allocate task-specific Warp buffers (inside the env's device scope)."""
 
-    def _launch_command(self) -> None:
-        """Launch the once-per-policy-step action decoding, if the task has one."""
+    # Every launch hook takes the shard of worlds it runs on (None: all of them) and passes
+    # `s.view(buffer)` for per-env buffers, so the same code serves one graph or several.
 
     @abstractmethod
-    def _launch_control(self) -> None:
+    def _launch_control(self, s: Shard | None = None) -> None:
         """Launch the action -> actuation kernel (once per physics substep)."""
 
     @abstractmethod
-    def _launch_task(self) -> None:
+    def _launch_task(self, s: Shard | None = None) -> None:
         """Launch reward/termination; fills reward, time-out and done."""
 
     @abstractmethod
-    def _launch_reset(self, reset_all: bool) -> None:
+    def _launch_reset(self, reset_all: bool, s: Shard | None = None) -> None:
         """Launch the masked reset kernel (done envs, or all)."""
 
     @abstractmethod
-    def _launch_observation(self) -> None:
+    def _launch_observation(self, s: Shard | None = None) -> None:
         """Launch the observation kernel (after resets)."""
+
+    def _launch_post_physics(self, s: Shard) -> None:
+        """Everything after the substeps; tasks with a fused kernel launch it instead."""
+        self._launch_task(s)
+        self._launch_reset(False, s)
+        self._launch_observation(s)
+
+    def _stats_of(self, s: Shard) -> wp.array:
+        """The shard's block of the statistics array."""
+        k = stats_k.NUM_STATS
+        i = s.index
+        return self._stats[i * k : (i + 1) * k] if self.num_shards > 1 else self._stats
 
     # -- the step ---------------------------------------------------------------------------
 
-    def _step_launches(self) -> None:
-        self._launch_command()
+    def _step_launches(self, s: Shard) -> None:
         for _ in range(self.substeps):
-            self._launch_control()
-            self.sim.step()
-        self._launch_task()
-        self._launch_reset(False)
-        self._launch_observation()
-        wp.launch(stats_k.episode_log_means, 1, inputs=[self._stats], outputs=[self._log])
+            self._launch_control(s)
+            self.sim.step(s)
+        self._launch_post_physics(s)
+
+    def _launch_log(self) -> None:
+        wp.launch(stats_k.episode_log_means, 1, inputs=[self.num_shards, self._stats], outputs=[self._log])
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Advance every env by one policy step (no host synchronisation)."""
@@ -168,12 +185,15 @@ class WarpEnv(VecEnv):
 
     def episode_stats(self, clear: bool = True) -> dict[str, float]:
         """Per-episode metrics over the episodes finished since the last call (one host sync)."""
-        s = self._stats_t.cpu().numpy().astype(np.float64)
+        per_shard = self._stats_t.cpu().numpy().astype(np.float64)
+        s = per_shard.sum(axis=0)
+        s[stats_k.BEST_LAP] = per_shard[:, stats_k.BEST_LAP].min()
         names = stats_k.STAT_NAMES
         v = {k: float(x) for k, x in zip(names, s, strict=True)}
         n = v["episodes"]
         out = {
             "episodes": n,
+            "time_outs": v["time_outs"],
             "crash_rate": v["crashes"] / n if n else math.nan,
             "distance_to_target_mean": v["distance_mean"] / n if n else math.nan,
             "final_distance": v["final_distance"] / v["time_outs"] if v["time_outs"] else math.nan,
@@ -192,7 +212,7 @@ class WarpEnv(VecEnv):
 
     def _clear_stats(self) -> None:
         self._stats_t.zero_()
-        self._stats_t[stats_k.BEST_LAP] = stats_k.NO_LAP
+        self._stats_t[:, stats_k.BEST_LAP] = stats_k.NO_LAP
 
 
 class CartpoleEnv(WarpEnv):
@@ -205,40 +225,53 @@ class CartpoleEnv(WarpEnv):
     def _mjcf(self):
         return ASSET_DIR / "cartpole.xml"
 
-    def _launch_control(self) -> None:
+    def _launch_control(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
         wp.launch(
-            control.cartpole_force, self.num_envs, inputs=[self.ctrl_scale, self._action], outputs=[self.sim.data.ctrl]
+            control.cartpole_force,
+            s.n,
+            inputs=[self.ctrl_scale, s.view(self._action)],
+            outputs=[s.data.ctrl],
         )
 
-    def _launch_task(self) -> None:
+    def _launch_task(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
         t = self.cfg.termination
-        d = self.sim.data
+        v = s.view
         wp.launch(
             cartpole_k.cartpole_task,
-            self.num_envs,
+            s.n,
             inputs=[
                 t.cartpole_max_angle_rad,
                 t.cartpole_max_pos,
                 self.max_episode_length,
-                d.qpos,
-                d.qvel,
-                self._action,
+                s.data.qpos,
+                s.data.qvel,
+                v(self._action),
             ],
-            outputs=[self._episode_length, self._episode_return, self._reward, self._time_out, self._done, self._stats],
+            outputs=[
+                v(self._episode_length),
+                v(self._episode_return),
+                v(self._reward),
+                v(self._time_out),
+                v(self._done),
+                self._stats_of(s),
+            ],
         )
 
-    def _launch_reset(self, reset_all: bool) -> None:
-        d = self.sim.data
+    def _launch_reset(self, reset_all: bool, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        v = s.view
         wp.launch(
             reset.cartpole_reset,
-            self.num_envs,
-            inputs=[self.cfg.reset.cartpole_noise, reset_all, self._done],
-            outputs=[self._rng, d.qpos, d.qvel, self._episode_length, self._episode_return],
+            s.n,
+            inputs=[self.cfg.reset.cartpole_noise, reset_all, v(self._done)],
+            outputs=[v(self._rng), s.data.qpos, s.data.qvel, v(self._episode_length), v(self._episode_return)],
         )
 
-    def _launch_observation(self) -> None:
-        d = self.sim.data
-        wp.launch(cartpole_k.cartpole_observation, self.num_envs, inputs=[d.qpos, d.qvel], outputs=[self._obs])
+    def _launch_observation(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        wp.launch(cartpole_k.cartpole_observation, s.n, inputs=[s.data.qpos, s.data.qvel], outputs=[s.view(self._obs)])
 
 
 class QuadEnv(WarpEnv):
@@ -256,38 +289,32 @@ class QuadEnv(WarpEnv):
 
     def _alloc_task_buffers(self) -> None:
         self._motor_cmd = wp.zeros((self.num_envs, 4), dtype=float)
-        self._command = wp.zeros(self.num_envs, dtype=wp.vec4)
         # Both quadcopter tasks: progress potential and the per-episode distance sum.
         self._potential = wp.zeros(self.num_envs, dtype=float)
         self._distance_sum = wp.zeros(self.num_envs, dtype=float)
 
-    def _launch_command(self) -> None:
+    def _launch_control(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
         v, c = self.vehicle, self.cfg.controller
-        wp.launch(
-            control.ctbr_command,
-            self.num_envs,
-            inputs=[v.mass, v.gravity, wp.vec2(*c.f_des_g_range), _vec3(c.rate_limit_rad_s), self._action],
-            outputs=[self._command],
-        )
-
-    def _launch_control(self) -> None:
-        v, c = self.vehicle, self.cfg.controller
-        d = self.sim.data
         wp.launch(
             control.ctbr_controller,
-            self.num_envs,
+            s.n,
             inputs=[
+                v.mass,
+                v.gravity,
+                wp.vec2(*c.f_des_g_range),
+                _vec3(c.rate_limit_rad_s),
                 v.body_id,
                 _vec3(v.inertia),
                 v.arm_d,
                 v.yaw_torque_coeff,
                 v.max_thrust,
                 _vec3(c.kp),
-                d.qpos,
-                d.qvel,
-                self._command,
+                s.data.qpos,
+                s.data.qvel,
+                s.view(self._action),
             ],
-            outputs=[d.xfrc_applied, self._motor_cmd],
+            outputs=[s.data.xfrc_applied, s.view(self._motor_cmd)],
         )
 
     @property
@@ -305,68 +332,75 @@ class HoverEnv(QuadEnv):
     def target(self) -> np.ndarray:
         return np.array(self.cfg.hover.target, dtype=np.float64)
 
-    def _launch_task(self) -> None:
+    def _task_inputs(self) -> list:
         r, t = self.cfg.reward, self.cfg.termination
-        d = self.sim.data
+        return [
+            _vec3(self.target),
+            _vec3(t.world_low),
+            _vec3(t.world_high),
+            self.max_episode_length,
+            r.progress,
+            r.orientation,
+            r.crash,
+            r.alive,
+        ]
+
+    def _spawn_inputs(self) -> list:
+        rc = self.cfg.reset
+        return [
+            _vec3(rc.pos_low),
+            _vec3(rc.pos_high),
+            rc.max_tilt_rad,
+            rc.max_yaw_rad,
+            rc.max_lin_vel,
+            rc.max_ang_vel,
+        ]
+
+    def _episode_buffers(self, s: Shard) -> list[wp.array]:
+        v = s.view
+        return [v(self._potential), v(self._episode_length), v(self._episode_return), v(self._distance_sum)]
+
+    def _step_outputs(self, s: Shard) -> list[wp.array]:
+        v = s.view
+        return [v(self._reward), v(self._time_out), v(self._done), self._stats_of(s)]
+
+    def _launch_post_physics(self, s: Shard) -> None:
+        wp.launch(
+            hover_k.hover_step,
+            s.n,
+            inputs=[*self._task_inputs(), *self._spawn_inputs(), s.view(self._action)],
+            outputs=[
+                s.data.qpos,
+                s.data.qvel,
+                s.view(self._rng),
+                *self._episode_buffers(s),
+                *self._step_outputs(s),
+                s.view(self._obs),
+            ],
+        )
+
+    def _launch_task(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
         wp.launch(
             hover_k.hover_task,
-            self.num_envs,
-            inputs=[
-                _vec3(self.target),
-                _vec3(t.world_low),
-                _vec3(t.world_high),
-                self.max_episode_length,
-                r.progress,
-                r.orientation,
-                r.crash,
-                r.alive,
-                d.qpos,
-                d.qvel,
-                self._action,
-            ],
-            outputs=[
-                self._potential,
-                self._episode_length,
-                self._episode_return,
-                self._distance_sum,
-                self._reward,
-                self._time_out,
-                self._done,
-                self._stats,
-            ],
+            s.n,
+            inputs=[*self._task_inputs(), s.data.qpos, s.data.qvel, s.view(self._action)],
+            outputs=[*self._episode_buffers(s), *self._step_outputs(s)],
         )
 
-    def _launch_reset(self, reset_all: bool) -> None:
-        rc = self.cfg.reset
-        d = self.sim.data
+    def _launch_reset(self, reset_all: bool, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        v = s.view
         wp.launch(
             reset.hover_reset,
-            self.num_envs,
-            inputs=[
-                _vec3(rc.pos_low),
-                _vec3(rc.pos_high),
-                rc.max_tilt_rad,
-                rc.max_yaw_rad,
-                rc.max_lin_vel,
-                rc.max_ang_vel,
-                _vec3(self.target),
-                reset_all,
-                self._done,
-            ],
-            outputs=[
-                self._rng,
-                d.qpos,
-                d.qvel,
-                self._potential,
-                self._episode_length,
-                self._episode_return,
-                self._distance_sum,
-            ],
+            s.n,
+            inputs=[*self._spawn_inputs(), _vec3(self.target), reset_all, v(self._done)],
+            outputs=[v(self._rng), s.data.qpos, s.data.qvel, *self._episode_buffers(s)],
         )
 
-    def _launch_observation(self) -> None:
-        d = self.sim.data
-        wp.launch(hover_k.hover_observation, self.num_envs, inputs=[d.qpos, d.qvel], outputs=[self._obs])
+    def _launch_observation(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        wp.launch(hover_k.hover_observation, s.n, inputs=[s.data.qpos, s.data.qvel], outputs=[s.view(self._obs)])
 
 
 class RaceEnv(QuadEnv):
@@ -424,93 +458,108 @@ class RaceEnv(QuadEnv):
         """Env 0's target gate position (for recording)."""
         return np.array(self.track.gates[int(self._target_gate_t[0])].position)
 
-    def _launch_task(self) -> None:
+    def _task_inputs(self) -> list:
         r, rc = self.cfg.reward, self.cfg.race
-        d = self.sim.data
-        wp.launch(
-            race_k.race_task,
-            self.num_envs,
-            inputs=[
-                self._gate_pos,
-                self.track.loop,
-                _vec3(self.track.world_low),
-                _vec3(self.track.world_high),
-                self.max_episode_length,
-                self.step_dt,
-                rc.gate_radius,
-                r.progress,
-                r.orientation,
-                r.crash,
-                r.alive,
-                rc.gate_bonus,
-                d.qpos,
-                d.qvel,
-                self._action,
-            ],
-            outputs=[
-                self._target_gate,
-                self._potential,
-                self._episode_length,
-                self._episode_return,
-                self._distance_sum,
-                self._gates_passed,
-                self._lap_start,
-                self._episode_gates,
-                self._reward,
-                self._time_out,
-                self._done,
-                self._stats,
-            ],
-        )
+        return [
+            self.track.loop,
+            _vec3(self.track.world_low),
+            _vec3(self.track.world_high),
+            self.max_episode_length,
+            self.step_dt,
+            rc.gate_radius,
+            r.progress,
+            r.orientation,
+            r.crash,
+            r.alive,
+            rc.gate_bonus,
+        ]
 
-    def _launch_reset(self, reset_all: bool) -> None:
+    def _spawn_inputs(self) -> list:
         rc = self.cfg.race
-        d = self.sim.data
-        wp.launch(
-            race_k.race_reset,
-            self.num_envs,
-            inputs=[
-                self._gate_pos,
-                rc.start_gate == "random",
-                _vec3(self.track.start_position),
-                wp.vec4(*self.track.start_quat),
-                rc.spawn_pos_noise,
-                rc.spawn_max_tilt_rad,
-                rc.spawn_yaw_noise_rad,
-                rc.spawn_max_lin_vel,
-                rc.spawn_max_ang_vel,
-                reset_all,
-                self._done,
-            ],
-            outputs=[
-                self._rng,
-                d.qpos,
-                d.qvel,
-                self._target_gate,
-                self._potential,
-                self._episode_length,
-                self._episode_return,
-                self._distance_sum,
-                self._gates_passed,
-                self._lap_start,
-            ],
-        )
+        return [
+            rc.start_gate == "random",
+            _vec3(self.track.start_position),
+            wp.vec4(*self.track.start_quat),
+            rc.spawn_pos_noise,
+            rc.spawn_max_tilt_rad,
+            rc.spawn_yaw_noise_rad,
+            rc.spawn_max_lin_vel,
+            rc.spawn_max_ang_vel,
+        ]
 
-    def _launch_observation(self) -> None:
+    def _obs_inputs(self) -> list:
         rc = self.cfg.race
-        d = self.sim.data
+        return [rc.obs_relative_gate, rc.obs_next_next_gate, rc.obs_gate_orientation]
+
+    def _episode_buffers(self, s: Shard) -> list[wp.array]:
+        v = s.view
+        return [
+            v(self._target_gate),
+            v(self._potential),
+            v(self._episode_length),
+            v(self._episode_return),
+            v(self._distance_sum),
+            v(self._gates_passed),
+            v(self._lap_start),
+        ]
+
+    def _step_outputs(self, s: Shard) -> list[wp.array]:
+        v = s.view
+        return [v(self._episode_gates), v(self._reward), v(self._time_out), v(self._done), self._stats_of(s)]
+
+    def _launch_post_physics(self, s: Shard) -> None:
         wp.launch(
-            race_k.race_observation,
-            self.num_envs,
+            race_k.race_step,
+            s.n,
             inputs=[
                 self._gate_pos,
                 self._gate_quat,
-                rc.obs_relative_gate,
-                rc.obs_next_next_gate,
-                rc.obs_gate_orientation,
-                d.qpos,
-                d.qvel,
-                self._target_gate,
+                *self._task_inputs(),
+                *self._spawn_inputs(),
+                *self._obs_inputs(),
+                s.view(self._action),
             ],
-            outputs=[self._obs],
+            outputs=[
+                s.data.qpos,
+                s.data.qvel,
+                s.view(self._rng),
+                *self._episode_buffers(s),
+                *self._step_outputs(s),
+                s.view(self._obs),
+            ],
+        )
+
+    def _launch_task(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        wp.launch(
+            race_k.race_task,
+            s.n,
+            inputs=[self._gate_pos, *self._task_inputs(), s.data.qpos, s.data.qvel, s.view(self._action)],
+            outputs=[*self._episode_buffers(s), *self._step_outputs(s)],
+        )
+
+    def _launch_reset(self, reset_all: bool, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        v = s.view
+        wp.launch(
+            race_k.race_reset,
+            s.n,
+            inputs=[self._gate_pos, *self._spawn_inputs(), reset_all, v(self._done)],
+            outputs=[v(self._rng), s.data.qpos, s.data.qvel, *self._episode_buffers(s)],
+        )
+
+    def _launch_observation(self, s: Shard | None = None) -> None:
+        s = s or self.sim.whole
+        wp.launch(
+            race_k.race_observation,
+            s.n,
+            inputs=[
+                self._gate_pos,
+                self._gate_quat,
+                *self._obs_inputs(),
+                s.data.qpos,
+                s.data.qvel,
+                s.view(self._target_gate),
+            ],
+            outputs=[s.view(self._obs)],
         )

@@ -1,4 +1,4 @@
-"""mujoco-warp model and batched data, torch views, and graph capture of the env step.
+"""mujoco-warp model and batched data, world shards, and graph capture of the env step.
 
 Options chosen by measurement for a single free-flying body (16k worlds, graph-captured, 2-core
 CPU; see BENCHMARKS.md): the default `put_data` buffers ran 0.11M world-steps/s, `nconmax=0,
@@ -7,13 +7,21 @@ njmax=0` with four motor actuators 0.33M, and the same with the thrust written t
 in free flight has no contacts (the floor is a termination), so warpquad allocates no contact
 or constraint rows and actuates through `xfrc_applied`.
 
+Shards (CPU): Warp runs a CPU kernel on one thread, so one graph keeps one core busy. The
+worlds can be split into contiguous shards, each a view of the same arrays (no copies), each
+captured as its own graph and replayed by its own thread; Warp releases the GIL while a CPU
+graph runs, so the shards step in parallel. On CUDA there is one shard: one graph per step.
+
 Trap (mujoco-warp 4.0.0): with `njmax=0` and the Euler integrator's `eulerdamp` on, `mjw.step`
 leaves qpos/qvel unchanged; the MJCF assets therefore set `<flag eulerdamp="disable"/>`.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import mujoco
@@ -34,6 +42,44 @@ def warp_device(device: str) -> str:
     return f"cuda:{dev.index or 0}"
 
 
+@dataclasses.dataclass(frozen=True)
+class Shard:
+    """Worlds [lo, hi) of a batch: `data` views the simulator's arrays for those worlds only."""
+
+    lo: int
+    hi: int
+    data: mjw.Data
+    full: bool
+    index: int = 0
+
+    @property
+    def n(self) -> int:
+        return self.hi - self.lo
+
+    def view(self, a: wp.array) -> wp.array:
+        """The shard's rows of a per-world array (the array itself for the whole batch)."""
+        return a if self.full else a[self.lo : self.hi]
+
+
+def num_cpu_shards(num_worlds: int, threads: int, min_worlds: int) -> int:
+    """How many shards a CPU batch is split into (`threads` 0: one per core, at most 8)."""
+    threads = threads or min(os.cpu_count() or 1, 8)
+    return max(1, min(threads, num_worlds // min_worlds))
+
+
+def _per_world_fields(mjm: mujoco.MjModel) -> list[str]:
+    """Names of the Data arrays whose first axis is the world (found by growing nworld)."""
+    a = mjw.make_data(mjm, nworld=1, nconmax=0, njmax=0)
+    b = mjw.make_data(mjm, nworld=2, nconmax=0, njmax=0)
+    names = []
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        # Empty arrays (features the model does not use) have nothing to split.
+        if isinstance(x, wp.array) and x.size > 0 and x.shape[0] == 1 and y.shape[0] == 2:
+            names.append(f.name)
+    return names
+
+
 class Simulator:
     """A batch of `num_worlds` copies of one MJCF model on one device.
 
@@ -42,9 +88,17 @@ class Simulator:
         num_worlds: Number of parallel worlds (envs).
         device: Torch device string; Warp runs on the matching device.
         physics_dt: Overrides the MJCF timestep (s).
+        num_shards: CPU only: contiguous world shards stepped by parallel threads (CUDA: 1).
     """
 
-    def __init__(self, mjcf: str | Path | mujoco.MjModel, num_worlds: int, device: str, physics_dt: float) -> None:
+    def __init__(
+        self,
+        mjcf: str | Path | mujoco.MjModel,
+        num_worlds: int,
+        device: str,
+        physics_dt: float,
+        num_shards: int = 1,
+    ) -> None:
         self.device = device
         self.wp_device = warp_device(device)
         if isinstance(mjcf, mujoco.MjModel):
@@ -53,39 +107,91 @@ class Simulator:
             self.mjm = mujoco.MjModel.from_xml_path(str(mjcf))
         self.mjm.opt.timestep = physics_dt
         self.num_worlds = num_worlds
+        if self.wp_device != "cpu":
+            num_shards = 1
+        num_shards = max(1, min(num_shards, num_worlds))
         with wp.ScopedDevice(self.wp_device):
             self.model = mjw.put_model(self.mjm)
             self.data = mjw.make_data(self.mjm, nworld=num_worlds, nconmax=0, njmax=0)
+            self.shards = self._split(num_shards)
         self.qpos = wp.to_torch(self.data.qpos)
         self.qvel = wp.to_torch(self.data.qvel)
+        self._pool = ThreadPoolExecutor(max_workers=num_shards - 1) if num_shards > 1 else None
 
-    def step(self) -> None:
-        """One physics step of every world (call inside `launch` callables)."""
-        mjw.step(self.model, self.data)
+    @property
+    def whole(self) -> Shard:
+        """All worlds as one shard (resets and other launches outside the step)."""
+        return Shard(0, self.num_worlds, self.data, True)
 
-    def capture(self, fn: Callable[[], None], use_graph: bool = True) -> Callable[[], None]:
-        """Return a callable that runs `fn`'s launches: a replayed Warp graph, or eagerly.
+    def _split(self, k: int) -> list[Shard]:
+        if k == 1:
+            return [self.whole]
+        fields = _per_world_fields(self.mjm)
+        bounds = [round(i * self.num_worlds / k) for i in range(k + 1)]
+        shards = []
+        for i, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+            views = {f: getattr(self.data, f)[lo:hi] for f in fields}
+            shards.append(Shard(lo, hi, dataclasses.replace(self.data, nworld=hi - lo, **views), False, i))
+        return shards
 
-        `fn` is run once before capture so that every module is loaded. Kernel arguments are
-        frozen at capture time: buffers must be allocated before and never reallocated.
+    def step(self, shard: Shard | None = None) -> None:
+        """One physics step of every world, or of one shard (call inside `launch` callables)."""
+        mjw.step(self.model, (shard or self.whole).data)
+
+    def capture(
+        self,
+        fn: Callable[[Shard], None],
+        use_graph: bool = True,
+        epilogue: Callable[[], None] | None = None,
+    ) -> Callable[[], None]:
+        """Return a callable that runs `fn(shard)` for every shard, then `epilogue()`.
+
+        With graphs, each shard's launches are one Warp graph (the epilogue joins shard 0's
+        graph when there is a single shard, so CUDA replays exactly one graph per step); shards
+        replay in parallel threads. `fn` is run once before capture so that every module is
+        loaded. Kernel arguments are frozen at capture time: buffers must be allocated before
+        and never reallocated.
         """
+        single = len(self.shards) == 1
+
+        def run_all() -> None:
+            with wp.ScopedDevice(self.wp_device):
+                for s in self.shards:
+                    fn(s)
+                if epilogue:
+                    epilogue()
+
+        run_all()
+        if not use_graph:
+            return run_all
+        graphs = []
         with wp.ScopedDevice(self.wp_device):
-            fn()
-            if not use_graph:
+            for s in self.shards:
+                with wp.ScopedCapture(device=self.wp_device) as capture:
+                    fn(s)
+                    if single and epilogue:
+                        epilogue()
+                graphs.append(capture.graph)
+        if single:
+            graph = graphs[0]
 
-                def eager() -> None:
-                    with wp.ScopedDevice(self.wp_device):
-                        fn()
+            def replay() -> None:
+                wp.capture_launch(graph)
 
-                return eager
-            with wp.ScopedCapture(device=self.wp_device) as capture:
-                fn()
-        graph = capture.graph
+            return replay
 
-        def replay() -> None:
-            wp.capture_launch(graph)
+        pool = self._pool
 
-        return replay
+        def replay_shards() -> None:
+            futures = [pool.submit(wp.capture_launch, g) for g in graphs[1:]]
+            wp.capture_launch(graphs[0])
+            for f in futures:
+                f.result()
+            if epilogue:
+                with wp.ScopedDevice(self.wp_device):
+                    epilogue()
+
+        return replay_shards
 
     def synchronize(self) -> None:
         wp.synchronize_device(self.wp_device)

@@ -142,28 +142,44 @@ def checkpoint_config(path: Path, ckpt: dict) -> TaskConfig:
     raise CheckpointError(f"{path}: no {CONFIG_FILE} beside it and no config inside")
 
 
-def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
-    """Whether the last iterations' metrics meet the task's goal (runner.goal_*).
+def goal_window(cfg: TaskConfig, history: list[dict]) -> list[dict]:
+    """The last iterations the goal is judged on: at least runner.goal_window of them, and
+    enough to cover runner.goal_min_episodes finished episodes."""
+    r = cfg.runner
+    window: list[dict] = []
+    episodes = 0.0
+    for m in reversed(history):
+        window.append(m)
+        episodes += m.get("episodes", 0.0)
+        if len(window) >= r.goal_window and episodes >= r.goal_min_episodes:
+            return window[::-1]
+    return []
 
-    Each metric is averaged over the iterations in `window` that measured it, so one lucky
-    iteration (few episodes finished) does not count as reaching the goal.
+
+def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
+    """Whether the window's metrics meet the task's goal (runner.goal_*).
+
+    Each metric is the episode-weighted mean over the iterations of `window` (final_distance:
+    weighted by time-outs), so one lucky iteration (few episodes finished) does not count as
+    reaching the goal.
     """
     r = cfg.runner
 
-    def mean(key: str) -> float:
-        vals = [m[key] for m in window if math.isfinite(m.get(key, math.nan))]
-        return sum(vals) / len(vals) if len(vals) == len(window) or len(vals) >= 2 else math.nan
+    def mean(key: str, weight: str = "episodes") -> float:
+        pairs = [(m[key], m.get(weight, 1.0)) for m in window if math.isfinite(m.get(key, math.nan))]
+        total = sum(w for _, w in pairs)
+        return sum(v * w for v, w in pairs) / total if pairs and total > 0 else math.nan
 
     checks = []
     if r.goal_crash_rate is not None:
         checks.append(mean("crash_rate") <= r.goal_crash_rate)
     if r.goal_final_distance is not None:
-        checks.append(mean("final_distance") <= r.goal_final_distance)
+        checks.append(mean("final_distance", "time_outs") <= r.goal_final_distance)
     if r.goal_episode_length is not None:
         checks.append(mean("episode_length") >= r.goal_episode_length)
     if r.goal_gates_passed is not None:
         checks.append(mean("gates_passed_mean") >= r.goal_gates_passed)
-    return bool(checks) and all(checks)
+    return bool(window) and bool(checks) and all(checks)
 
 
 @dataclass
@@ -211,6 +227,24 @@ class Trainer:
             yaml.safe_dump(to_dict(self.cfg), f, sort_keys=False)
         self.writer = None
 
+    @contextlib.contextmanager
+    def rollout_threads(self):
+        """Policy inference on one torch thread while a sharded CPU env steps.
+
+        The env's shards keep every core busy; torch's idle OpenMP workers spin-wait after each
+        inference call and steal those cores (measured: env.step 14 -> 21 ms at 4,096 envs, 2
+        shards). The update gets all threads back.
+        """
+        if self.env.num_shards == 1:
+            yield
+            return
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(threads)
+
     def _load(self, path: Path, optimizer: bool) -> dict:
         ckpt = load_checkpoint(path)
         load_weights(self.alg, ckpt, path, self.env, self.cfg.task, optimizer)
@@ -256,7 +290,7 @@ class Trainer:
         try:
             for it in range(first, last):
                 t0 = time.perf_counter()
-                with torch.inference_mode():
+                with torch.inference_mode(), self.rollout_threads():
                     for _ in range(self.cfg.runner.num_steps_per_env):
                         actions = self.alg.act(obs)
                         obs, rewards, dones, extras = self.env.step(actions)
@@ -284,7 +318,7 @@ class Trainer:
                 # Episodes cut short by the random initial lengths end as early time-outs: judge
                 # the goal only once every env has lived a full episode length.
                 settled = self.env_steps >= self.env.max_episode_length * self.env.num_envs
-                window = self.history[-self.cfg.runner.goal_window :]
+                window = goal_window(self.cfg, self.history)
                 if self.goal is None and settled and goal_reached(self.cfg, window):
                     self.goal = {"iteration": it, "env_steps": self.env_steps, "wall_s": self.wall_s}
                     if self.cfg.runner.stop_at_goal:

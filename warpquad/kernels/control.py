@@ -1,7 +1,7 @@
 """Action -> actuation kernels.
 
-`ctbr_command` decodes the policy's action once per policy step (zero-order hold);
-`ctbr_controller`, run at every physics substep, closes the recipe's body-rate loop with feedback linearization,
+`ctbr_controller`, run at every physics substep, decodes the policy's action (held over the
+substeps: zero-order hold) and closes the recipe's body-rate loop with feedback linearization,
     u = K_p (w_des - w) + w x (J w),
 so the closed loop is J dw/dt = K_p (w_des - w). The mixer turns (thrust, u) into four motor
 thrusts for an X layout, clips each to [0, max_thrust] and writes the resulting wrench into
@@ -56,8 +56,9 @@ def motor_torque(thrusts: wp.vec4, arm_d: float, yaw_coeff: float) -> wp.vec3:
     )
 
 
-@wp.kernel
-def ctbr_command(
+@wp.func
+def ctbr_decode(
+    worldid: int,
     # Model:
     mass: float,
     gravity: float,
@@ -65,16 +66,14 @@ def ctbr_command(
     rate_limit: wp.vec3,
     # Data in:
     action_in: wp.array2d(dtype=float),
-    # Data out:
-    command_out: wp.array(dtype=wp.vec4),
-):
-    """Once per policy step: normalized action -> (collective thrust N, w_des rad/s), held for the substeps."""
-    worldid = wp.tid()
+) -> wp.vec4:
+    """Normalized action -> (collective thrust N, w_des rad/s); a non-finite action commands 0
+    (the task kernel resets that env at the end of the step)."""
     a = wp.vec4(action_in[worldid, 0], action_in[worldid, 1], action_in[worldid, 2], action_in[worldid, 3])
     if not (wp.isfinite(a[0]) and wp.isfinite(a[1]) and wp.isfinite(a[2]) and wp.isfinite(a[3])):
-        a = wp.vec4(0.0)  # the task kernel resets this env at the end of the step
+        a = wp.vec4(0.0)
     f_des_g = denormalize(a[0], f_des_g_range[0], f_des_g_range[1])
-    command_out[worldid] = wp.vec4(
+    return wp.vec4(
         f_des_g * gravity * mass,
         wp.clamp(a[1], -1.0, 1.0) * rate_limit[0],
         wp.clamp(a[2], -1.0, 1.0) * rate_limit[1],
@@ -85,6 +84,10 @@ def ctbr_command(
 @wp.kernel
 def ctbr_controller(
     # Model:
+    mass: float,
+    gravity: float,
+    f_des_g_range: wp.vec2,
+    rate_limit: wp.vec3,
     body_id: int,
     inertia: wp.vec3,
     arm_d: float,
@@ -94,15 +97,18 @@ def ctbr_controller(
     # Data in:
     qpos_in: wp.array2d(dtype=float),
     qvel_in: wp.array2d(dtype=float),
-    command_in: wp.array(dtype=wp.vec4),
+    action_in: wp.array2d(dtype=float),
     # Data out:
     xfrc_applied_out: wp.array2d(dtype=wp.spatial_vector),
     motor_cmd_out: wp.array2d(dtype=float),
 ):
-    """Every physics substep: rate loop, mixer, motor clipping, wrench into xfrc_applied."""
+    """Every physics substep: action decoding, rate loop, mixer, motor clipping, wrench into xfrc_applied.
+
+    The action is held over the substeps (zero-order hold); decoding it again in every substep
+    costs a few flops and saves a launch per env step."""
     worldid = wp.tid()
     # Straight-line code: loops that mutate vectors measured ~1.6x slower on the CPU.
-    c = command_in[worldid]
+    c = ctbr_decode(worldid, mass, gravity, f_des_g_range, rate_limit, action_in)
     w = wp.vec3(qvel_in[worldid, 3], qvel_in[worldid, 4], qvel_in[worldid, 5])
     u = wp.cw_mul(kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, wp.cw_mul(inertia, w))
 

@@ -16,8 +16,9 @@ from warpquad.kernels.stats import GATES, LAPS, close_step, record_lap
 wp.set_module_options({"enable_backward": False})
 
 
-@wp.kernel
-def race_task(
+@wp.func
+def race_reward(
+    worldid: int,
     # Model:
     gate_pos: wp.array(dtype=wp.vec3),
     loop: bool,
@@ -49,8 +50,8 @@ def race_task(
     time_out_out: wp.array(dtype=float),
     done_out: wp.array(dtype=float),
     stats_out: wp.array(dtype=float),
-):
-    worldid = wp.tid()
+) -> bool:
+    """Reward, gate passing, termination and episode bookkeeping of one env; returns whether it ended."""
     num_gates = gate_pos.shape[0]
     finite = is_finite_row(qpos_in, worldid) and is_finite_row(qvel_in, worldid) and is_finite_row(action_in, worldid)
     steps = episode_length_io[worldid] + 1
@@ -111,10 +112,79 @@ def race_task(
         episode_gates_out[worldid] = passed  # survives the reset, for per-env evaluation
         wp.atomic_add(stats_out, GATES, float(passed))
         wp.atomic_add(stats_out, LAPS, float(passed // num_gates))
+    return done
 
 
 @wp.kernel
-def race_reset(
+def race_task(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    loop: bool,
+    world_low: wp.vec3,
+    world_high: wp.vec3,
+    max_episode_steps: int,
+    step_dt: float,
+    gate_radius: float,
+    w_progress: float,
+    w_orientation: float,
+    r_crash: float,
+    r_alive: float,
+    gate_bonus: float,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    action_in: wp.array2d(dtype=float),
+    # Task state (in and out):
+    target_gate_io: wp.array(dtype=int),
+    potential_io: wp.array(dtype=float),
+    episode_length_io: wp.array(dtype=int),
+    episode_return_io: wp.array(dtype=float),
+    distance_sum_io: wp.array(dtype=float),
+    gates_passed_io: wp.array(dtype=int),
+    lap_start_io: wp.array(dtype=int),
+    # Data out:
+    episode_gates_out: wp.array(dtype=int),
+    reward_out: wp.array(dtype=float),
+    time_out_out: wp.array(dtype=float),
+    done_out: wp.array(dtype=float),
+    stats_out: wp.array(dtype=float),
+):
+    """Reward and termination only (the env step runs `race_step`, which also resets and observes)."""
+    race_reward(
+        wp.tid(),
+        gate_pos,
+        loop,
+        world_low,
+        world_high,
+        max_episode_steps,
+        step_dt,
+        gate_radius,
+        w_progress,
+        w_orientation,
+        r_crash,
+        r_alive,
+        gate_bonus,
+        qpos_in,
+        qvel_in,
+        action_in,
+        target_gate_io,
+        potential_io,
+        episode_length_io,
+        episode_return_io,
+        distance_sum_io,
+        gates_passed_io,
+        lap_start_io,
+        episode_gates_out,
+        reward_out,
+        time_out_out,
+        done_out,
+        stats_out,
+    )
+
+
+@wp.func
+def race_spawn(
+    worldid: int,
     # Model:
     gate_pos: wp.array(dtype=wp.vec3),
     random_start: bool,
@@ -125,10 +195,7 @@ def race_reset(
     yaw_noise: float,
     max_lin_vel: float,
     max_ang_vel: float,
-    reset_all: bool,
-    # Data in:
-    done_in: wp.array(dtype=float),
-    # Data out (masked):
+    # Data out:
     rng_io: wp.array(dtype=wp.uint32),
     qpos_out: wp.array2d(dtype=float),
     qvel_out: wp.array2d(dtype=float),
@@ -140,13 +207,9 @@ def race_reset(
     gates_passed_out: wp.array(dtype=int),
     lap_start_out: wp.array(dtype=int),
 ):
-    """Random start gate: spawn at gate i (perturbed), facing gate i+1, which is the target.
-
-    Fixed start: spawn at the track's start pose (perturbed in position), target gate 0.
+    """A fresh race episode for one env. Random start gate: spawn at gate i (perturbed), facing
+    gate i+1, which is the target. Fixed start: the track's start pose (perturbed), target gate 0.
     """
-    worldid = wp.tid()
-    if not reset_all and done_in[worldid] == 0.0:
-        return
     num_gates = gate_pos.shape[0]
     state = rng_io[worldid]
     noise = wp.vec3(
@@ -183,7 +246,62 @@ def race_reset(
 
 
 @wp.kernel
-def race_observation(
+def race_reset(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    random_start: bool,
+    start_pos: wp.vec3,
+    start_quat: wp.vec4,
+    pos_noise: float,
+    max_tilt: float,
+    yaw_noise: float,
+    max_lin_vel: float,
+    max_ang_vel: float,
+    reset_all: bool,
+    # Data in:
+    done_in: wp.array(dtype=float),
+    # Data out (masked):
+    rng_io: wp.array(dtype=wp.uint32),
+    qpos_out: wp.array2d(dtype=float),
+    qvel_out: wp.array2d(dtype=float),
+    target_gate_out: wp.array(dtype=int),
+    potential_out: wp.array(dtype=float),
+    episode_length_out: wp.array(dtype=int),
+    episode_return_out: wp.array(dtype=float),
+    distance_sum_out: wp.array(dtype=float),
+    gates_passed_out: wp.array(dtype=int),
+    lap_start_out: wp.array(dtype=int),
+):
+    worldid = wp.tid()
+    if not reset_all and done_in[worldid] == 0.0:
+        return
+    race_spawn(
+        worldid,
+        gate_pos,
+        random_start,
+        start_pos,
+        start_quat,
+        pos_noise,
+        max_tilt,
+        yaw_noise,
+        max_lin_vel,
+        max_ang_vel,
+        rng_io,
+        qpos_out,
+        qvel_out,
+        target_gate_out,
+        potential_out,
+        episode_length_out,
+        episode_return_out,
+        distance_sum_out,
+        gates_passed_out,
+        lap_start_out,
+    )
+
+
+@wp.func
+def race_obs(
+    worldid: int,
     # Model:
     gate_pos: wp.array(dtype=wp.vec3),
     gate_quat: wp.array(dtype=wp.vec4),
@@ -200,7 +318,6 @@ def race_observation(
     """13-d state + target gate position (16-d, the recipe's); optional extensions after it:
     gate relative to the drone instead of absolute, the gate after the target, the target's
     orientation quaternion (w,x,y,z)."""
-    worldid = wp.tid()
     for i in range(7):
         obs_out[worldid, i] = qpos_in[worldid, i]
     for i in range(6):
@@ -223,3 +340,153 @@ def race_observation(
         gq = gate_quat[target]
         for i in range(4):
             obs_out[worldid, col + i] = gq[i]
+
+
+@wp.kernel
+def race_observation(
+    # Model:
+    gate_pos: wp.array(dtype=wp.vec3),
+    gate_quat: wp.array(dtype=wp.vec4),
+    relative_gate: bool,
+    next_next_gate: bool,
+    gate_orientation: bool,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    qvel_in: wp.array2d(dtype=float),
+    target_gate_in: wp.array(dtype=int),
+    # Data out:
+    obs_out: wp.array2d(dtype=float),
+):
+    race_obs(
+        wp.tid(),
+        gate_pos,
+        gate_quat,
+        relative_gate,
+        next_next_gate,
+        gate_orientation,
+        qpos_in,
+        qvel_in,
+        target_gate_in,
+        obs_out,
+    )
+
+
+@wp.kernel
+def race_step(
+    # Model (task):
+    gate_pos: wp.array(dtype=wp.vec3),
+    gate_quat: wp.array(dtype=wp.vec4),
+    loop: bool,
+    world_low: wp.vec3,
+    world_high: wp.vec3,
+    max_episode_steps: int,
+    step_dt: float,
+    gate_radius: float,
+    w_progress: float,
+    w_orientation: float,
+    r_crash: float,
+    r_alive: float,
+    gate_bonus: float,
+    # Model (reset):
+    random_start: bool,
+    start_pos: wp.vec3,
+    start_quat: wp.vec4,
+    pos_noise: float,
+    max_tilt: float,
+    yaw_noise: float,
+    max_lin_vel: float,
+    max_ang_vel: float,
+    # Model (observation):
+    relative_gate: bool,
+    next_next_gate: bool,
+    gate_orientation: bool,
+    # Data in:
+    action_in: wp.array2d(dtype=float),
+    # Data in and out (a reset rewrites the state):
+    qpos_io: wp.array2d(dtype=float),
+    qvel_io: wp.array2d(dtype=float),
+    rng_io: wp.array(dtype=wp.uint32),
+    # Task state (in and out):
+    target_gate_io: wp.array(dtype=int),
+    potential_io: wp.array(dtype=float),
+    episode_length_io: wp.array(dtype=int),
+    episode_return_io: wp.array(dtype=float),
+    distance_sum_io: wp.array(dtype=float),
+    gates_passed_io: wp.array(dtype=int),
+    lap_start_io: wp.array(dtype=int),
+    # Data out:
+    episode_gates_out: wp.array(dtype=int),
+    reward_out: wp.array(dtype=float),
+    time_out_out: wp.array(dtype=float),
+    done_out: wp.array(dtype=float),
+    stats_out: wp.array(dtype=float),
+    obs_out: wp.array2d(dtype=float),
+):
+    """After the physics substeps, in one launch: reward, gates and termination, the reset of an
+    env whose episode ended, and the observation of the (possibly new) state and target."""
+    worldid = wp.tid()
+    done = race_reward(
+        worldid,
+        gate_pos,
+        loop,
+        world_low,
+        world_high,
+        max_episode_steps,
+        step_dt,
+        gate_radius,
+        w_progress,
+        w_orientation,
+        r_crash,
+        r_alive,
+        gate_bonus,
+        qpos_io,
+        qvel_io,
+        action_in,
+        target_gate_io,
+        potential_io,
+        episode_length_io,
+        episode_return_io,
+        distance_sum_io,
+        gates_passed_io,
+        lap_start_io,
+        episode_gates_out,
+        reward_out,
+        time_out_out,
+        done_out,
+        stats_out,
+    )
+    if done:
+        race_spawn(
+            worldid,
+            gate_pos,
+            random_start,
+            start_pos,
+            start_quat,
+            pos_noise,
+            max_tilt,
+            yaw_noise,
+            max_lin_vel,
+            max_ang_vel,
+            rng_io,
+            qpos_io,
+            qvel_io,
+            target_gate_io,
+            potential_io,
+            episode_length_io,
+            episode_return_io,
+            distance_sum_io,
+            gates_passed_io,
+            lap_start_io,
+        )
+    race_obs(
+        worldid,
+        gate_pos,
+        gate_quat,
+        relative_gate,
+        next_next_gate,
+        gate_orientation,
+        qpos_io,
+        qvel_io,
+        target_gate_io,
+        obs_out,
+    )

@@ -1,7 +1,8 @@
 """Layout of the per-run episode statistics array that the task kernels accumulate into.
 
 The task kernel adds one finished episode's figures with atomics; the env reads the sums once
-per PPO iteration (outside `step`), so no host sync happens in the hot path.
+per PPO iteration (outside `step`), so no host sync happens in the hot path. A sharded CPU env
+has one block of NUM_STATS per shard (shards run in parallel threads).
 """
 
 import warp as wp
@@ -126,8 +127,22 @@ LOG_NAMES = (
 NUM_LOG = 10
 
 
+STATS_PER_SHARD = wp.constant(NUM_STATS)
+
+
+@wp.func
+def shard_sum(stats: wp.array(dtype=float), num_shards: int, k: int) -> float:
+    """Statistic k summed over the shards' blocks."""
+    total = float(0.0)
+    for i in range(num_shards):
+        total += stats[i * STATS_PER_SHARD + k]
+    return total
+
+
 @wp.kernel
 def episode_log_means(
+    # Model:
+    num_shards: int,
     # Data in:
     stats_in: wp.array(dtype=float),
     # Data out:
@@ -136,15 +151,20 @@ def episode_log_means(
     """Running means over the episodes finished since the statistics were last cleared (one thread).
 
     Lap times are 0 until a lap is completed."""
-    n = wp.max(stats_in[EPISODES], 1.0)
-    log_out[0] = stats_in[CRASHES] / n
-    log_out[1] = stats_in[DISTANCE_MEAN] / n
-    log_out[2] = stats_in[FINAL_DISTANCE] / wp.max(stats_in[TIME_OUTS], 1.0)
-    log_out[3] = stats_in[RETURN] / n
-    log_out[4] = stats_in[LENGTH] / n
-    log_out[5] = stats_in[NAN_RESETS]
-    log_out[6] = stats_in[GATES] / n
-    log_out[7] = stats_in[LAPS] / n
-    laps = stats_in[LAP_COUNT]
-    log_out[8] = wp.where(laps > 0.0, stats_in[LAP_TIME] / wp.max(laps, 1.0), 0.0)
-    log_out[9] = wp.where(laps > 0.0, stats_in[BEST_LAP], 0.0)
+    n = wp.max(shard_sum(stats_in, num_shards, EPISODES), 1.0)
+    log_out[0] = shard_sum(stats_in, num_shards, CRASHES) / n
+    log_out[1] = shard_sum(stats_in, num_shards, DISTANCE_MEAN) / n
+    log_out[2] = shard_sum(stats_in, num_shards, FINAL_DISTANCE) / wp.max(
+        shard_sum(stats_in, num_shards, TIME_OUTS), 1.0
+    )
+    log_out[3] = shard_sum(stats_in, num_shards, RETURN) / n
+    log_out[4] = shard_sum(stats_in, num_shards, LENGTH) / n
+    log_out[5] = shard_sum(stats_in, num_shards, NAN_RESETS)
+    log_out[6] = shard_sum(stats_in, num_shards, GATES) / n
+    log_out[7] = shard_sum(stats_in, num_shards, LAPS) / n
+    laps = shard_sum(stats_in, num_shards, LAP_COUNT)
+    best = float(NO_LAP)
+    for i in range(num_shards):
+        best = wp.min(best, stats_in[i * STATS_PER_SHARD + BEST_LAP])
+    log_out[8] = wp.where(laps > 0.0, shard_sum(stats_in, num_shards, LAP_TIME) / wp.max(laps, 1.0), 0.0)
+    log_out[9] = wp.where(laps > 0.0, best, 0.0)
