@@ -3,6 +3,7 @@
 python train.py --task hover
 python train.py --task cartpole --device cpu --set ppo.learning_rate=1e-3
 python train.py --resume runs/hover/2026-12-14_10-00-00
+torchrun --nproc_per_node=2 train.py --task race_circle    # one process per GPU, num_envs each
 """
 
 from __future__ import annotations
@@ -73,17 +74,22 @@ def main(argv: list[str] | None = None) -> int:
             saved = checkpoint_config(resume, load_checkpoint(resume))
             cfg = from_dict(TaskConfig, apply_overrides(to_dict(saved), overrides))
         else:
-            cfg = load_task_config(args.task, overrides)
+            cfg = load_task_config(args.task, overrides, device=device)
             run_dir = new_run_dir(args.log_dir, Path(args.task).stem)
         if args.track and cfg.task != "race":
             raise ConfigError(f"--track applies to race tasks, not '{cfg.task}'")
         init_from = Path(args.init_from) if args.init_from else None
         trainer = Trainer(cfg, device, run_dir, resume_from=resume, init_from=init_from)
         _interrupt_on_sigterm()
-        print(f"run directory: {run_dir}  (device {device}, {cfg.num_envs} envs)", flush=True)
+        main_rank = trainer.dist.is_main
+        if main_rank:
+            ranks = f" x {trainer.dist.world_size} ranks" if trainer.dist.enabled else ""
+            print(f"run directory: {run_dir}  (device {trainer.device}, {cfg.num_envs} envs{ranks})", flush=True)
         summary = trainer.learn()
     except Exception as e:  # noqa: BLE001 - every error ends as one clear line
         return fail(e)
+    if not main_rank:
+        return 0
     fm = summary["final_metrics"]
     print(
         f"done: {summary['env_steps']} env steps in {summary['wall_clock_s']:.1f}s, final {fm}, goal {summary['goal']}"

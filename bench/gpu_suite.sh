@@ -1,20 +1,44 @@
 #!/usr/bin/env bash
-# All GPU measurements of a session in one call (the device machine is scarce):
-# throughput table, then hover and cart-pole time-to-goal on cuda. Results go to $OUT as they come.
+# The GPU measurements of a session, in few calls (the device machine is scarce). Results go to
+# $OUT as they come.
+#   bash bench/gpu_suite.sh throughput   # env vs raw mujoco-warp vs fused kernel, 1k-1M envs; iteration profiles
+#   bash bench/gpu_suite.sh hover        # time to threshold, 3 seeds one at a time, per setting; torchrun x1
+#   bash bench/gpu_suite.sh race         # the same for race_circle
 set -uo pipefail
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
-python3 bench/throughput.py --device cuda --num-envs 1024 4096 16384 65536 262144 1048576 \
-  --json "$OUT/throughput_cuda.jsonl" 2>&1 | grep -v "^Module" | tee "$OUT/throughput_cuda.txt"
-python3 bench/throughput.py --task cartpole --device cuda --num-envs 128 4096 \
-  --json "$OUT/throughput_cuda.jsonl" 2>&1 | grep -v "^Module" | tee -a "$OUT/throughput_cuda.txt"
-for seed in 0 1 2; do
-  python3 train.py --task hover --device cuda --seed "$seed" --log-dir "$OUT/runs" --set runner.stop_at_goal=true \
-    --max-iterations 150 2>&1 | grep -E "^it|^done|error" | tee "$OUT/hover_cuda_seed$seed.txt" | tail -3
-done
-python3 train.py --task cartpole --device cuda --log-dir "$OUT/runs" --set runner.stop_at_goal=true \
-  --max-iterations 20 2>&1 | grep -E "^it|^done|error" | tee "$OUT/cartpole_cuda.txt" | tail -3
-for f in "$OUT"/runs/*/*/summary.json; do echo "$f"; cat "$f"; done > "$OUT/summaries.txt"
-rm -rf "$OUT/runs"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/gpu.txt"
+ttt() {  # task label max_iterations overrides...
+  local task=$1 label=$2 iters=$3; shift 3
+  local sets=()
+  for o in "$@"; do sets+=(--set "$o"); done
+  python3 bench/time_to_threshold.py --task "$task" --device cuda --label "$label" --max-iterations "$iters" \
+    --json "$OUT/ttt_${task}_cuda.jsonl" "${sets[@]}" 2>&1 | grep -v "^Module" | tee -a "$OUT/ttt_${task}_cuda.txt"
+}
+case "${1:-throughput}" in
+throughput)
+  python3 bench/throughput.py --device cuda --num-envs 1024 4096 16384 65536 262144 1048576 \
+    --json "$OUT/throughput_cuda.jsonl" 2>&1 | grep -v "^Module" | tee "$OUT/throughput_cuda.txt"
+  for t in hover race_circle; do
+    python3 bench/iteration_profile.py --task "$t" --device cuda --json "$OUT/profile_cuda.jsonl" 2>&1 \
+      | grep -v "^Module" | tee -a "$OUT/profile_cuda.txt"
+  done
+  python3 bench/iteration_profile.py --task hover --device cuda --set num_envs=16384 --set ppo.num_mini_batches=2 \
+    --json "$OUT/profile_cuda.jsonl" 2>&1 | grep -v "^Module" | tee -a "$OUT/profile_cuda.txt"
+  ;;
+hover)
+  ttt hover "4096 envs, 5x4 (base)" 150 num_envs=4096
+  ttt hover "16384 envs, 5x2" 80 num_envs=16384 ppo.num_mini_batches=2
+  ttt hover "8192 envs, 5x2" 100 num_envs=8192 ppo.num_mini_batches=2
+  ttt hover "16384 envs, 3x2" 80 num_envs=16384 ppo.num_mini_batches=2 ppo.num_learning_epochs=3
+  # torchrun with one process on the one GPU: the distributed launch path end to end.
+  timeout 120 python3 -m torch.distributed.run --standalone --nproc_per_node=1 train.py --task hover --device cuda \
+    --max-iterations 5 --log-dir /tmp/trun 2>&1 | grep -v "^Module" | tail -4 | tee "$OUT/torchrun_x1.txt"
+  ;;
+race)
+  ttt race_circle "4096 envs, 5x16 (base)" 150 num_envs=4096
+  ttt race_circle "16384 envs, 5x8" 80 num_envs=16384 ppo.num_mini_batches=8
+  ttt race_circle "8192 envs, 5x8" 100 num_envs=8192 ppo.num_mini_batches=8
+  ;;
+esac

@@ -27,7 +27,7 @@ from warpquad.training import Trainer
 
 
 def profile(task: str, device: str, overrides: list[str], iters: int, warmup: int) -> dict:
-    cfg = load_task_config(task, overrides)
+    cfg = load_task_config(task, overrides, device=device)
     with tempfile.TemporaryDirectory() as tmp:
         tr = Trainer(cfg, device, Path(tmp), quiet=True)
         env, alg = tr.env, tr.alg

@@ -37,3 +37,4 @@ runner:
   max_iterations: 12
   save_interval: 6
   goal_episode_length: 950
+  goal_min_episodes: 100   # ~65 episodes finish per iteration near the cap

@@ -2,6 +2,12 @@
 # Select one of the three targets with --set hover.target_index=1 (or 2).
 task: hover
 num_envs: 4096
+# Per-device settings, chosen by measured time to threshold (BENCHMARKS.md): on 2 CPU cores a
+# 1,024-env batch reaches the goal in 42 s (median of 3 seeds) against 114-160 s for 4,096,
+# because the PPO update costs per sample there and a smaller batch makes more updates per sample.
+devices:
+  cpu:
+    num_envs: 1024
 seed: 0
 vehicle: cf2
 sim:

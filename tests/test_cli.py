@@ -59,3 +59,22 @@ def test_corrupt_checkpoint(tmp_path):
     bad.write_bytes(b"\x00not a checkpoint" * 10)
     _one_error_line(_run("play.py", "--checkpoint", str(bad)), "could not read checkpoint")
     _one_error_line(_run("train.py", "--resume", str(bad), "--device", "cpu"), "could not read checkpoint")
+
+
+def test_device_sections(tmp_path):
+    """`devices.<type>` applies for that device only, before --set; a bad section is one line."""
+    from warpquad.config import ConfigError, load_task_config
+
+    task = tmp_path / "t.yaml"
+    task.write_text("task: hover\nnum_envs: 64\ndevices:\n  cpu: {num_envs: 32, ppo.num_mini_batches: 2}\n")
+    assert load_task_config(str(task)).num_envs == 64
+    cfg = load_task_config(str(task), device="cpu")
+    assert cfg.num_envs == 32 and cfg.ppo.num_mini_batches == 2
+    assert load_task_config(str(task), device="cuda:1").num_envs == 64
+    assert load_task_config(str(task), ["num_envs=16"], device="cpu").num_envs == 16
+    task.write_text("task: hover\ndevices:\n  tpu: {num_envs: 32}\n")
+    with pytest.raises(ConfigError, match="'devices' must map cpu / cuda"):
+        load_task_config(str(task), device="cpu")
+    task.write_text("task: hover\ndevices:\n  cpu: {ppo.learnig_rate: 1}\n")
+    with pytest.raises(ConfigError, match="unknown config key 'ppo.learnig_rate'"):
+        load_task_config(str(task), device="cpu")

@@ -405,16 +405,42 @@ def read_yaml(path: Path) -> dict:
     return data
 
 
-def load_task_config(task: str, overrides: list[str] | None = None, **kwargs: Any) -> TaskConfig:
+DEVICE_TYPES = ("cpu", "cuda")
+
+
+def _device_overrides(data: dict, device: str | None, path: Path) -> list[str]:
+    """Pop the YAML's `devices:` section; return the overrides for `device`'s type.
+
+    `devices: {cpu: {num_envs: 256}, cuda: {num_envs: 8192}}` holds the settings that were chosen
+    per device by measured time to threshold (a small batch wins on 2 CPU cores, a large one on
+    a GPU). They apply before the command line's `--set`.
+    """
+    section = data.pop("devices", None) or {}
+    if not isinstance(section, dict) or any(
+        k not in DEVICE_TYPES or not isinstance(v, dict) for k, v in section.items()
+    ):
+        raise ConfigError(f"{path}: 'devices' must map {' / '.join(DEVICE_TYPES)} to key: value overrides")
+    if device is None:
+        return []
+    kind = device.split(":")[0]
+    return [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip()}" for k, v in section.get(kind, {}).items()]
+
+
+def load_task_config(
+    task: str, overrides: list[str] | None = None, device: str | None = None, **kwargs: Any
+) -> TaskConfig:
     """Load a task by name (cfg/<name>.yaml) or YAML path, then apply overrides.
 
     Args:
         task: Task name such as "hover", or a path to a task YAML file.
         overrides: `a.b=c` strings, applied after the file.
+        device: "cpu" or "cuda[:N]": applies the YAML's `devices.<type>` section first
+            (None: the file's base settings).
         **kwargs: Top-level or dotted overrides given as Python values (`num_envs=64`).
     """
     path = resolve_task_path(task)
     data = read_yaml(path)
+    apply_overrides(data, _device_overrides(data, device, path))
     apply_overrides(data, overrides)
     for key, value in kwargs.items():
         apply_overrides(data, [f"{key}={yaml.safe_dump(value, default_flow_style=True).strip()}"])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -205,6 +206,11 @@ class WarpEnv(VecEnv):
         if clear:
             self._clear_stats()
         return out
+
+    def reduce_stats(self, reduce: Callable[[torch.Tensor, int], None]) -> None:
+        """Apply `reduce(stats, best_lap_column)` in place to the statistics sums (e.g. an
+        all-reduce over torchrun ranks) before `episode_stats()` reads them."""
+        reduce(self._stats_t, stats_k.BEST_LAP)
 
     def _task_metrics(self, sums: dict[str, float]) -> dict[str, float]:
         """Task-specific metrics from the statistics sums (none by default)."""

@@ -21,7 +21,7 @@ def make_env(task: str, num_envs: int | None = None, device: str = "cpu", **over
     Args:
         task: Task name ("cartpole", "hover", ...) or a path to a task YAML file.
         num_envs: Number of parallel envs; None keeps the YAML's value.
-        device: "cpu" or "cuda[:N]".
+        device: "cpu" or "cuda[:N]" (the YAML's `devices` section for it applies).
         **overrides: Config overrides, dotted keys spelled with "__" (`sim__substeps=2`) or
             top-level keys (`seed=3`).
 
@@ -31,5 +31,5 @@ def make_env(task: str, num_envs: int | None = None, device: str = "cpu", **over
     kwargs = {k.replace("__", "."): v for k, v in overrides.items()}
     if num_envs is not None:
         kwargs["num_envs"] = num_envs
-    cfg = load_task_config(task, **kwargs)
+    cfg = load_task_config(task, device=device, **kwargs)
     return env_from_config(cfg, device)

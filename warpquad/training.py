@@ -9,6 +9,7 @@ Ctrl-C, final) and can resume.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -23,7 +24,9 @@ import torch
 import yaml
 from rsl_rl.runners import OnPolicyRunner
 
+from warpquad import distributed
 from warpquad.config import TaskConfig, from_dict, to_dict
+from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
 from warpquad.tasks import env_from_config
 
@@ -76,10 +79,29 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
     }
 
 
+class Runner(OnPolicyRunner):
+    """rsl-rl's runner; under torchrun on the CPU its multi-GPU PPO runs over gloo.
+
+    For CUDA ranks rsl-rl itself reads the torchrun environment, checks that the device is
+    cuda:LOCAL_RANK and starts NCCL. CPU ranks take the same PPO code path (gradient all-reduce
+    after each minibatch, parameter broadcast, learning-rate broadcast) over a gloo group.
+    """
+
+    def _configure_multi_gpu(self) -> None:
+        info = DistInfo.from_env()
+        if not info.enabled or torch.device(self.device).type == "cuda":
+            super()._configure_multi_gpu()
+            return
+        distributed.init_cpu_process_group(info)
+        self.gpu_world_size, self.gpu_global_rank, self.gpu_local_rank = info.world_size, info.rank, info.local_rank
+        self.is_distributed = True
+        self.cfg["multi_gpu"] = {"global_rank": info.rank, "local_rank": info.local_rank, "world_size": info.world_size}
+
+
 def make_runner(env: WarpEnv, cfg: TaskConfig, device: str) -> OnPolicyRunner:
     """rsl-rl's runner (it builds PPO, the actor and the critic), without its model printout."""
     with contextlib.redirect_stdout(io.StringIO()):
-        return OnPolicyRunner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
+        return Runner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
 
 
 def save_atomic(obj: Any, path: Path) -> None:
@@ -184,14 +206,16 @@ def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
 
 @dataclass
 class Trainer:
-    """One training run of a task.
+    """One training run of a task (one rank of it under torchrun).
 
     Args:
         cfg: Resolved task config (saved to the run directory).
-        device: Torch/Warp device string.
-        run_dir: Where config, TensorBoard logs, checkpoints, summary and curves go.
+        device: Torch/Warp device string; under torchrun `cuda` becomes cuda:LOCAL_RANK.
+        run_dir: Where config, TensorBoard logs, checkpoints, summary and curves go (rank 0 only).
         resume_from: Checkpoint to continue (policy, optimizer, iteration, history).
         init_from: Checkpoint whose actor/critic weights warm-start this run.
+        dist: This process's rank; read from torchrun's environment by default. Each rank steps
+            `cfg.num_envs` envs seeded with `cfg.seed + rank`.
     """
 
     cfg: TaskConfig
@@ -201,12 +225,16 @@ class Trainer:
     init_from: Path | None = None
     quiet: bool = False
     history: list[dict] = field(default_factory=list)
+    dist: DistInfo = field(default_factory=DistInfo.from_env)
 
     def __post_init__(self) -> None:
-        torch.manual_seed(self.cfg.seed)
+        self.device = self.dist.device(self.device)
+        self.quiet = self.quiet or not self.dist.is_main
+        seed = self.dist.seed(self.cfg.seed)
+        torch.manual_seed(seed)
         if self.cfg.runner.torch_threads > 0:
             torch.set_num_threads(self.cfg.runner.torch_threads)
-        self.env: WarpEnv = env_from_config(self.cfg, self.device)
+        self.env: WarpEnv = env_from_config(dataclasses.replace(self.cfg, seed=seed), self.device)
         self.runner = make_runner(self.env, self.cfg, self.device)
         self.alg = self.runner.alg
         self.iteration = 0  # completed iterations = index of the next one
@@ -222,9 +250,10 @@ class Trainer:
             self.goal = ckpt.get("goal")
         elif self.init_from is not None:
             self._load(self.init_from, optimizer=False)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        with open(self.run_dir / CONFIG_FILE, "w") as f:
-            yaml.safe_dump(to_dict(self.cfg), f, sort_keys=False)
+        if self.dist.is_main:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            with open(self.run_dir / CONFIG_FILE, "w") as f:
+                yaml.safe_dump(to_dict(self.cfg), f, sort_keys=False)
         self.writer = None
 
     @contextlib.contextmanager
@@ -253,9 +282,11 @@ class Trainer:
     # -- checkpoints -----------------------------------------------------------------------
 
     def save(self, name: str | None = None) -> Path:
-        """Write model_<it>.pt (or `name`) atomically; returns its path."""
+        """Write model_<it>.pt (or `name`) atomically (rank 0 only); returns its path."""
         last = max(self.iteration - 1, 0)
         path = self.run_dir / (name or f"model_{last}.pt")
+        if not self.dist.is_main:
+            return path
         state = self.alg.save()
         state.update(
             iter=self.iteration - 1,
@@ -274,8 +305,9 @@ class Trainer:
         """Train for `num_iterations` (default: up to runner.max_iterations); returns the summary."""
         # runner.max_iterations is the run's total: a resumed run does what is left of it.
         n_iter = self.cfg.runner.max_iterations - self.iteration if num_iterations is None else num_iterations
-        self.writer = _summary_writer(self.run_dir)
-        steps_per_iter = self.cfg.runner.num_steps_per_env * self.env.num_envs
+        self.writer = _summary_writer(self.run_dir) if self.dist.is_main else None
+        # env_steps counts every rank's envs.
+        steps_per_iter = self.cfg.runner.num_steps_per_env * self.env.num_envs * self.dist.world_size
         first = self.iteration
         last = first + n_iter
         if first == 0:
@@ -284,6 +316,8 @@ class Trainer:
             )
         obs = self.env.get_observations().to(self.device)
         self.alg.train_mode()
+        if self.dist.enabled:
+            self.alg.broadcast_parameters()  # every rank starts from rank 0's weights
         self.env.episode_stats(clear=True)
         interrupted = False
         t_run = time.perf_counter()
@@ -302,6 +336,9 @@ class Trainer:
                 self.iteration = it + 1
                 self.env_steps += steps_per_iter
                 self.wall_s += t2 - t0
+                if self.dist.enabled:
+                    # Every rank sees the same metrics, so all take the same goal/stop decision.
+                    self.env.reduce_stats(distributed.all_reduce_stats)
                 metrics = self.env.episode_stats(clear=True)
                 metrics.update(
                     iteration=it,
@@ -317,7 +354,7 @@ class Trainer:
                 self._log(metrics, last, time.perf_counter() - t_run, it - first + 1)
                 # Episodes cut short by the random initial lengths end as early time-outs: judge
                 # the goal only once every env has lived a full episode length.
-                settled = self.env_steps >= self.env.max_episode_length * self.env.num_envs
+                settled = self.env_steps >= self.env.max_episode_length * self.env.num_envs * self.dist.world_size
                 window = goal_window(self.cfg, self.history)
                 if self.goal is None and settled and goal_reached(self.cfg, window):
                     self.goal = {"iteration": it, "env_steps": self.env_steps, "wall_s": self.wall_s}
@@ -342,7 +379,8 @@ class Trainer:
                 self.writer.add_scalar(f"train/{k}", v, m["env_steps"])
         if self.quiet:
             return
-        sps = self.cfg.runner.num_steps_per_env * self.env.num_envs / (m["collect_s"] + m["learn_s"])
+        sps = self.cfg.runner.num_steps_per_env * self.env.num_envs * self.dist.world_size
+        sps /= m["collect_s"] + m["learn_s"]
         eta = elapsed / done_iters * (last_it - 1 - m["iteration"])
         parts = [
             f"it {m['iteration'] + 1:>4}/{last_it}",
@@ -367,6 +405,7 @@ class Trainer:
 
     def write_summary(self, checkpoint: Path, interrupted: bool = False) -> dict:
         last = self.history[-1] if self.history else {}
+        gpus = f" x {self.dist.world_size} processes" if self.dist.enabled else ""
         keys = (
             "crash_rate",
             "distance_to_target_mean",
@@ -381,8 +420,9 @@ class Trainer:
         )
         summary = {
             "task": self.cfg.task,
-            "device": describe_device(self.device),
-            "num_envs": self.env.num_envs,
+            "device": describe_device(self.device) + gpus,
+            "num_envs": self.env.num_envs * self.dist.world_size,
+            "world_size": self.dist.world_size,
             "iterations": self.iteration,
             "env_steps": self.env_steps,
             "wall_clock_s": round(self.wall_s, 2),
@@ -392,6 +432,8 @@ class Trainer:
             "checkpoint": str(checkpoint),
             "interrupted": interrupted,
         }
+        if not self.dist.is_main:
+            return summary
         with open(self.run_dir / "summary.json", "w") as f:
             json.dump(_finite(summary), f, indent=2)
         title = f"{self.run_dir.parent.name} ({summary['device']})"
