@@ -136,6 +136,10 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
+    if args.device == "cpu":
+        # As in training (Trainer.rollout_threads): idle torch OpenMP workers spin-wait after each
+        # op and would steal the cores the env's shards run on.
+        torch.set_num_threads(1)
     name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({os.cpu_count()} cores)"
     print(
         f"task {args.task}, device {args.device} [{name}], warp {wp.__version__}, mujoco-warp "

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import torch.multiprocessing as mp
@@ -60,7 +61,8 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
     first_obs = tr.env.get_observations()["policy"].clone()
     summary = tr.learn()
     params = torch.cat([p.detach().flatten() for p in tr.alg.actor.parameters()])
-    queue.put((rank, first_obs, params, summary["env_steps"], tr.runner.is_distributed))
+    # NumPy copies: torch tensors would travel as shared-memory handles that die with this process.
+    queue.put((rank, first_obs.numpy(), params.numpy(), summary["env_steps"], tr.runner.is_distributed))
     torch.distributed.destroy_process_group()
 
 
@@ -77,8 +79,8 @@ def test_two_cpu_ranks_share_weights_and_differ_in_envs(tmp_path):
         assert p.exitcode == 0
     (obs0, params0, steps0, dist0), (obs1, params1, steps1, _) = results[0], results[1]
     assert dist0  # rsl-rl's PPO ran its multi-GPU path (gradient all-reduce)
-    assert not torch.equal(obs0, obs1)  # per-rank seeds: different envs
-    torch.testing.assert_close(params0, params1, rtol=0, atol=1e-6)  # one policy, averaged gradients
+    assert not np.array_equal(obs0, obs1)  # per-rank seeds: different envs
+    np.testing.assert_allclose(params0, params1, rtol=0, atol=1e-6)  # one policy, averaged gradients
     assert steps0 == steps1 == 2 * 2 * 32 * 8  # env steps count every rank's envs
     # Rank 0 alone wrote the run directory.
     files = sorted(p.name for p in (tmp_path / "run").iterdir())
