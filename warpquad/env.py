@@ -323,6 +323,23 @@ class QuadEnv(WarpEnv):
             outputs=[s.data.xfrc_applied, s.view(self._motor_cmd)],
         )
 
+    def _launch_fused(self, kernel: wp.Kernel, s: Shard, model_inputs: list) -> None:
+        """The task's fused post-physics kernel: model inputs, the action, then the state, the
+        task's episode buffers, the step outputs and the observation (hover_step, race_step)."""
+        wp.launch(
+            kernel,
+            s.n,
+            inputs=[*model_inputs, s.view(self._action)],
+            outputs=[
+                s.data.qpos,
+                s.data.qvel,
+                s.view(self._rng),
+                *self._episode_buffers(s),
+                *self._step_outputs(s),
+                s.view(self._obs),
+            ],
+        )
+
     @property
     def motor_commands(self) -> torch.Tensor:
         """Normalized motor commands of the last substep (num_envs x 4), a view."""
@@ -371,19 +388,7 @@ class HoverEnv(QuadEnv):
         return [v(self._reward), v(self._time_out), v(self._done), self._stats_of(s)]
 
     def _launch_post_physics(self, s: Shard) -> None:
-        wp.launch(
-            hover_k.hover_step,
-            s.n,
-            inputs=[*self._task_inputs(), *self._spawn_inputs(), s.view(self._action)],
-            outputs=[
-                s.data.qpos,
-                s.data.qvel,
-                s.view(self._rng),
-                *self._episode_buffers(s),
-                *self._step_outputs(s),
-                s.view(self._obs),
-            ],
-        )
+        self._launch_fused(hover_k.hover_step, s, [*self._task_inputs(), *self._spawn_inputs()])
 
     def _launch_task(self, s: Shard | None = None) -> None:
         s = s or self.sim.whole
@@ -514,26 +519,8 @@ class RaceEnv(QuadEnv):
         return [v(self._episode_gates), v(self._reward), v(self._time_out), v(self._done), self._stats_of(s)]
 
     def _launch_post_physics(self, s: Shard) -> None:
-        wp.launch(
-            race_k.race_step,
-            s.n,
-            inputs=[
-                self._gate_pos,
-                self._gate_quat,
-                *self._task_inputs(),
-                *self._spawn_inputs(),
-                *self._obs_inputs(),
-                s.view(self._action),
-            ],
-            outputs=[
-                s.data.qpos,
-                s.data.qvel,
-                s.view(self._rng),
-                *self._episode_buffers(s),
-                *self._step_outputs(s),
-                s.view(self._obs),
-            ],
-        )
+        model = [self._gate_pos, self._gate_quat, *self._task_inputs(), *self._spawn_inputs(), *self._obs_inputs()]
+        self._launch_fused(race_k.race_step, s, model)
 
     def _launch_task(self, s: Shard | None = None) -> None:
         s = s or self.sim.whole
