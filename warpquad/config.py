@@ -1,8 +1,12 @@
 """Typed task configuration: dataclasses, YAML loading and `--set a.b=c` overrides.
 
-Every section is a dataclass whose fields carry a docstring-style comment. Loading is strict:
-an unknown key or a value of the wrong type raises `ConfigError` with a one-line message that
-names the offending key, so a typo in a YAML file never silently falls back to a default.
+Each task has its own schema (`CartpoleTaskConfig`, `HoverTaskConfig`, `RaceTaskConfig`), holding
+only the sections and keys that task reads, so a key the task would ignore is an error rather than
+a silent no-op. Loading is strict: an unknown key or a value of the wrong type raises `ConfigError`
+with a one-line message that names the key (and the task).
+
+Task files and tracks ship inside the package (`warpquad/cfg/`) and are found through
+`importlib.resources`, so a plain (non-editable) install has them; YAML paths work too.
 """
 
 from __future__ import annotations
@@ -12,13 +16,14 @@ import math
 import types
 import typing
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 
-CFG_DIR = Path(__file__).resolve().parent.parent / "cfg"
-ASSET_DIR = Path(__file__).resolve().parent / "assets"
+CFG_DIR = Path(str(resources.files("warpquad") / "cfg"))
+ASSET_DIR = Path(str(resources.files("warpquad") / "assets"))
 
 
 class ConfigError(ValueError):
@@ -67,9 +72,38 @@ class ControllerConfig:
         _require(len(rl) == 3 and min(rl) > 0, "controller.rate_limit_rad_s", "needs 3 positive limits")
 
 
+
+
+@dataclass
+class TerminationConfig:
+    """When an episode ends by time."""
+
+    episode_length_s: float = 8.0
+    """Time-out after this many seconds (400 policy steps at 50 Hz)."""
+
+    def __post_init__(self) -> None:
+        _require(self.episode_length_s > 0, "termination.episode_length_s", "must be > 0")
+
+
+@dataclass
+class HoverTerminationConfig(TerminationConfig):
+    """Time-out and the world box of the hover task."""
+
+    world_low: list[float] = field(default_factory=lambda: [-3.0, -3.0, 0.0])
+    """Lower corner of the world box; leaving it (or z below it: the floor) is a crash (m)."""
+    world_high: list[float] = field(default_factory=lambda: [3.0, 3.0, 3.0])
+    """Upper corner of the world box (m)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _require(len(self.world_low) == 3 and len(self.world_high) == 3, "termination.world_low", "need 3 values")
+        ordered = all(lo < hi for lo, hi in zip(self.world_low, self.world_high, strict=True))
+        _require(ordered, "termination.world_low", "must be below world_high on every axis")
+
+
 @dataclass
 class RewardConfig:
-    """Per-step reward terms (the recipe's hover reward by default)."""
+    """Per-step reward terms of the quadcopter tasks (the recipe's hover reward by default)."""
 
     progress: float = 1.0
     """Weight of potential(t) - potential(t-1), potential = -distance to the target (m)."""
@@ -82,8 +116,16 @@ class RewardConfig:
 
 
 @dataclass
-class ResetConfig:
-    """Random initial states, drawn per env in the reset kernel."""
+class RaceRewardConfig(RewardConfig):
+    """The quadcopter reward terms plus the gate bonus."""
+
+    gate_bonus: float = 5.0
+    """Reward for passing the target gate."""
+
+
+@dataclass
+class SpawnConfig:
+    """Random initial states of the hover task, drawn per env in the reset kernel."""
 
     pos_low: list[float] = field(default_factory=lambda: [-1.0, -1.0, 0.5])
     """Lower corner of the spawn box (m)."""
@@ -97,33 +139,11 @@ class ResetConfig:
     """Each linear velocity component uniform in +-max_lin_vel (m/s)."""
     max_ang_vel: float = 1.0
     """Each body rate component uniform in +-max_ang_vel (rad/s)."""
-    cartpole_noise: float = 0.01
-    """Cart-pole: qpos and qvel uniform in +-cartpole_noise."""
 
     def __post_init__(self) -> None:
         _require(len(self.pos_low) == 3 and len(self.pos_high) == 3, "reset.pos_low/pos_high", "need 3 values")
         ordered = all(lo <= hi for lo, hi in zip(self.pos_low, self.pos_high, strict=True))
         _require(ordered, "reset.pos_low", "must be <= pos_high")
-
-
-@dataclass
-class TerminationConfig:
-    """Crash and time-out conditions."""
-
-    episode_length_s: float = 8.0
-    """Time-out after this many seconds (400 policy steps at 50 Hz)."""
-    world_low: list[float] = field(default_factory=lambda: [-3.0, -3.0, 0.0])
-    """Lower corner of the world box; leaving it (or z below it: the floor) is a crash (m)."""
-    world_high: list[float] = field(default_factory=lambda: [3.0, 3.0, 3.0])
-    """Upper corner of the world box (m)."""
-    cartpole_max_angle_rad: float = 0.2
-    """Cart-pole: the episode ends when |pole angle| exceeds this."""
-    cartpole_max_pos: float = 1.0
-    """Cart-pole: the episode ends when |cart position| exceeds this (m)."""
-
-    def __post_init__(self) -> None:
-        _require(self.episode_length_s > 0, "termination.episode_length_s", "must be > 0")
-        _require(len(self.world_low) == 3 and len(self.world_high) == 3, "termination.world_low", "need 3 values")
 
 
 @dataclass
@@ -151,11 +171,9 @@ class RaceConfig:
     """Multi-gate racing (the recipe's stage 3)."""
 
     track: str = "circle"
-    """Track name (cfg/tracks/<track>.yaml) or a track YAML path; its world box replaces termination's."""
+    """Track name (warpquad/cfg/tracks/<track>.yaml) or a track YAML path; its world box is the crash box."""
     gate_radius: float = 0.5
     """A gate is passed when the drone comes within this distance of its centre (m)."""
-    gate_bonus: float = 5.0
-    """Reward for passing the target gate."""
     start_gate: Literal["random", "fixed"] = "random"
     """'random': spawn at a random gate i, target i+1 (the recipe); 'fixed': the track's start pose, target gate 0."""
     spawn_pos_noise: float = 0.1
@@ -177,10 +195,29 @@ class RaceConfig:
 
     def __post_init__(self) -> None:
         _require(self.gate_radius > 0, "race.gate_radius", "must be > 0")
+        for name in ("spawn_pos_noise", "spawn_max_tilt_rad", "spawn_yaw_noise_rad", "spawn_max_lin_vel"):
+            _require(getattr(self, name) >= 0, f"race.{name}", "must be >= 0")
+        _require(self.spawn_max_ang_vel >= 0, "race.spawn_max_ang_vel", "must be >= 0")
 
     @property
     def num_obs(self) -> int:
         return 16 + 3 * self.obs_next_next_gate + 4 * self.obs_gate_orientation
+
+
+@dataclass
+class CartpoleConfig:
+    """The cart-pole task (Gymnasium InvertedPendulum shape)."""
+
+    max_angle_rad: float = 0.2
+    """The episode ends when |pole angle| exceeds this."""
+    max_pos: float = 1.0
+    """The episode ends when |cart position| exceeds this (m)."""
+    reset_noise: float = 0.01
+    """qpos and qvel uniform in +-reset_noise at reset."""
+
+    def __post_init__(self) -> None:
+        _require(self.max_angle_rad > 0 and self.max_pos > 0, "cartpole.max_angle_rad/max_pos", "must be > 0")
+        _require(self.reset_noise >= 0, "cartpole.reset_noise", "must be >= 0")
 
 
 @dataclass
@@ -261,31 +298,74 @@ class RunnerConfig:
     """Stop training at the first iteration that meets every goal condition."""
 
 
+
+
+# ----------------------------------------------------------------------------------------------
+# Task schemas: the common base and one class per env family.
+
+
 @dataclass
 class TaskConfig:
-    """One task: which env family, its parameters, and how to train it."""
+    """What every task has: its env family, batch, seed, stepping and how to train it."""
 
-    task: Literal["cartpole", "hover", "race"] = "hover"
-    """Env family (selects the Warp task kernels)."""
+    task: str = ""
+    """Env family (selects the task module and this schema)."""
     num_envs: int = 4096
     """Parallel environments (MuJoCo worlds)."""
     seed: int = 0
     """Seeds torch and the per-env RNG of the reset kernel."""
-    vehicle: str = "cf2"
-    """Vehicle name: warpquad/assets/<vehicle>.xml and <vehicle>.yaml (quadcopter tasks)."""
     sim: SimConfig = field(default_factory=SimConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    reward: RewardConfig = field(default_factory=RewardConfig)
-    reset: ResetConfig = field(default_factory=ResetConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
-    hover: HoverConfig = field(default_factory=HoverConfig)
-    race: RaceConfig = field(default_factory=RaceConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
 
     def __post_init__(self) -> None:
         _require(self.num_envs >= 1, "num_envs", "must be >= 1")
+
+
+@dataclass
+class CartpoleTaskConfig(TaskConfig):
+    """Stage 1 of the recipe: balance a pole."""
+
+    task: Literal["cartpole"] = "cartpole"
+    cartpole: CartpoleConfig = field(default_factory=CartpoleConfig)
+
+
+@dataclass
+class QuadTaskConfig(TaskConfig):
+    """What the quadcopter tasks share: the vehicle, its rate controller and the reward terms."""
+
+    vehicle: str = "cf2"
+    """Vehicle name: warpquad/assets/<vehicle>.xml and <vehicle>.yaml."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+
+@dataclass
+class HoverTaskConfig(QuadTaskConfig):
+    """Stage 2: fly to a fixed target and stay there."""
+
+    task: Literal["hover"] = "hover"
+    termination: HoverTerminationConfig = field(default_factory=HoverTerminationConfig)
+    reset: SpawnConfig = field(default_factory=SpawnConfig)
+    hover: HoverConfig = field(default_factory=HoverConfig)
+
+
+@dataclass
+class RaceTaskConfig(QuadTaskConfig):
+    """Stage 3: fly through the gates of a track (its world box replaces termination's)."""
+
+    task: Literal["race"] = "race"
+    reward: RaceRewardConfig = field(default_factory=RaceRewardConfig)
+    race: RaceConfig = field(default_factory=RaceConfig)
+
+
+TASK_SCHEMAS: dict[str, type[TaskConfig]] = {
+    "cartpole": CartpoleTaskConfig,
+    "hover": HoverTaskConfig,
+    "race": RaceTaskConfig,
+}
 
 
 @dataclass
@@ -315,13 +395,13 @@ def _require(cond: bool, key: str, msg: str) -> None:
         raise ConfigError(f"invalid value for '{key}': {msg}")
 
 
-def _convert(value: Any, tp: Any, key: str) -> Any:
+def _convert(value: Any, tp: Any, key: str, task: str | None = None) -> Any:
     """Convert a YAML value to the annotated type, or raise ConfigError naming `key`."""
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"'{key}' must be a mapping, got {type(value).__name__}")
-        return from_dict(tp, value, prefix=key + ".")
+        return from_dict(tp, value, prefix=key + ".", task=task)
     if origin is Literal:
         if value not in typing.get_args(tp):
             raise ConfigError(f"invalid value for '{key}': {value!r} (choose from {list(typing.get_args(tp))})")
@@ -357,15 +437,24 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
     raise ConfigError(f"'{key}': unsupported type {tp}")
 
 
-def from_dict(cls: type, data: dict, prefix: str = "") -> Any:
-    """Build dataclass `cls` from a mapping, rejecting unknown keys."""
+def from_dict(cls: type, data: dict, prefix: str = "", task: str | None = None) -> Any:
+    """Build dataclass `cls` from a mapping, rejecting unknown keys (`task` names the schema in errors)."""
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
-            raise ConfigError(f"unknown config key '{prefix}{key}' (known: {', '.join(sorted(names))})")
-    kwargs = {k: _convert(v, hints[k], prefix + k) for k, v in data.items()}
+            where = f" for task '{task}'" if task else ""
+            raise ConfigError(f"unknown config key '{prefix}{key}'{where} (known: {', '.join(sorted(names))})")
+    kwargs = {k: _convert(v, hints[k], prefix + k, task) for k, v in data.items()}
     return cls(**kwargs)
+
+
+def config_from_dict(data: dict) -> TaskConfig:
+    """The task config of a mapping, built with the schema of its `task` (cartpole, hover, race)."""
+    task = data.get("task")
+    if task not in TASK_SCHEMAS:
+        raise ConfigError(f"invalid value for 'task': {task!r} (choose from {list(TASK_SCHEMAS)})")
+    return from_dict(TASK_SCHEMAS[task], data, task=task)
 
 
 def to_dict(cfg: Any) -> dict:
@@ -429,7 +518,7 @@ def _device_overrides(data: dict, device: str | None, path: Path) -> list[str]:
 def load_task_config(
     task: str, overrides: list[str] | None = None, device: str | None = None, **kwargs: Any
 ) -> TaskConfig:
-    """Load a task by name (cfg/<name>.yaml) or YAML path, then apply overrides.
+    """Load a task by name (warpquad/cfg/<name>.yaml) or YAML path, then apply overrides.
 
     Args:
         task: Task name such as "hover", or a path to a task YAML file.
@@ -444,7 +533,7 @@ def load_task_config(
     apply_overrides(data, overrides)
     for key, value in kwargs.items():
         apply_overrides(data, [f"{key}={yaml.safe_dump(value, default_flow_style=True).strip()}"])
-    return from_dict(TaskConfig, data)
+    return config_from_dict(data)
 
 
 def available_tasks() -> list[str]:

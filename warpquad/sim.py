@@ -172,12 +172,16 @@ class Simulator:
                     if single and epilogue:
                         epilogue()
                 graphs.append(capture.graph)
+        # A graph keeps raw pointers to every array its launches were given, and nothing else
+        # keeps the arrays alive: the replay holds `fn` (and with it whatever `fn` closes over)
+        # so that no captured buffer is freed while the graph can still be replayed.
         if single:
             graph = graphs[0]
 
             def replay() -> None:
                 wp.capture_launch(graph)
 
+            replay.keep_alive = (fn, epilogue)  # type: ignore[attr-defined]
             return replay
 
         pool = self._pool
@@ -191,6 +195,7 @@ class Simulator:
                 with wp.ScopedDevice(self.wp_device):
                     epilogue()
 
+        replay_shards.keep_alive = (fn, epilogue)  # type: ignore[attr-defined]
         return replay_shards
 
     def synchronize(self) -> None:

@@ -1,4 +1,4 @@
-"""Action -> actuation kernels.
+"""The CTBR rate controller: action decoding, rate loop and mixer, and its launcher.
 
 `ctbr_controller`, run at every physics substep, decodes the policy's action (held over the
 substeps: zero-order hold) and closes the recipe's body-rate loop with feedback linearization,
@@ -13,9 +13,16 @@ Motor layout (body frame, x forward, y left, z up), d = arm_length / sqrt(2):
 m1 and m3 spin clockwise seen from above (reaction torque +z), m2 and m4 counter-clockwise (-z).
 """
 
+from typing import TYPE_CHECKING
+
+import mujoco_warp as mjw
 import warp as wp
 
-from warpquad.kernels.math import quat_rotate_wxyz
+from warpquad.config import ControllerConfig
+from warpquad.math import quat_rotate_wxyz
+
+if TYPE_CHECKING:
+    from warpquad.vehicle import Vehicle
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -24,6 +31,38 @@ wp.set_module_options({"enable_backward": False})
 MOTOR_SX = wp.constant(wp.vec4(1.0, -1.0, -1.0, 1.0))
 MOTOR_SY = wp.constant(wp.vec4(-1.0, -1.0, 1.0, 1.0))
 MOTOR_SYAW = wp.constant(wp.vec4(1.0, -1.0, 1.0, -1.0))
+
+
+@wp.struct
+class CtbrParams:
+    """The rate controller's and mixer's constants (SI units; see `ctbr_params`)."""
+
+    mass: float
+    gravity: float
+    f_des_g_range: wp.vec2
+    rate_limit: wp.vec3
+    body_id: int
+    inertia: wp.vec3
+    arm_d: float
+    yaw_coeff: float
+    max_thrust: float
+    kp: wp.vec3
+
+
+def ctbr_params(vehicle: "Vehicle", controller: ControllerConfig) -> CtbrParams:
+    """The controller constants of a vehicle flown with a controller config."""
+    p = CtbrParams()
+    p.mass = vehicle.mass
+    p.gravity = vehicle.gravity
+    p.f_des_g_range = wp.vec2(*controller.f_des_g_range)
+    p.rate_limit = wp.vec3(*controller.rate_limit_rad_s)
+    p.body_id = vehicle.body_id
+    p.inertia = wp.vec3(*vehicle.inertia)
+    p.arm_d = vehicle.arm_d
+    p.yaw_coeff = vehicle.yaw_torque_coeff
+    p.max_thrust = vehicle.max_thrust
+    p.kp = wp.vec3(*controller.kp)
+    return p
 
 
 @wp.func
@@ -57,43 +96,25 @@ def motor_torque(thrusts: wp.vec4, arm_d: float, yaw_coeff: float) -> wp.vec3:
 
 
 @wp.func
-def ctbr_decode(
-    worldid: int,
-    # Model:
-    mass: float,
-    gravity: float,
-    f_des_g_range: wp.vec2,
-    rate_limit: wp.vec3,
-    # Data in:
-    action_in: wp.array2d(dtype=float),
-) -> wp.vec4:
+def ctbr_decode(worldid: int, p: CtbrParams, action_in: wp.array2d(dtype=float)) -> wp.vec4:
     """Normalized action -> (collective thrust N, w_des rad/s); a non-finite action commands 0
     (the task kernel resets that env at the end of the step)."""
     a = wp.vec4(action_in[worldid, 0], action_in[worldid, 1], action_in[worldid, 2], action_in[worldid, 3])
     if not (wp.isfinite(a[0]) and wp.isfinite(a[1]) and wp.isfinite(a[2]) and wp.isfinite(a[3])):
         a = wp.vec4(0.0)
-    f_des_g = denormalize(a[0], f_des_g_range[0], f_des_g_range[1])
+    f_des_g = denormalize(a[0], p.f_des_g_range[0], p.f_des_g_range[1])
     return wp.vec4(
-        f_des_g * gravity * mass,
-        wp.clamp(a[1], -1.0, 1.0) * rate_limit[0],
-        wp.clamp(a[2], -1.0, 1.0) * rate_limit[1],
-        wp.clamp(a[3], -1.0, 1.0) * rate_limit[2],
+        f_des_g * p.gravity * p.mass,
+        wp.clamp(a[1], -1.0, 1.0) * p.rate_limit[0],
+        wp.clamp(a[2], -1.0, 1.0) * p.rate_limit[1],
+        wp.clamp(a[3], -1.0, 1.0) * p.rate_limit[2],
     )
 
 
 @wp.kernel
 def ctbr_controller(
     # Model:
-    mass: float,
-    gravity: float,
-    f_des_g_range: wp.vec2,
-    rate_limit: wp.vec3,
-    body_id: int,
-    inertia: wp.vec3,
-    arm_d: float,
-    yaw_coeff: float,
-    max_thrust: float,
-    kp: wp.vec3,
+    p: CtbrParams,
     # Data in:
     qpos_in: wp.array2d(dtype=float),
     qvel_in: wp.array2d(dtype=float),
@@ -108,11 +129,11 @@ def ctbr_controller(
     costs a few flops and saves a launch per env step."""
     worldid = wp.tid()
     # Straight-line code: loops that mutate vectors measured ~1.6x slower on the CPU.
-    c = ctbr_decode(worldid, mass, gravity, f_des_g_range, rate_limit, action_in)
+    c = ctbr_decode(worldid, p, action_in)
     w = wp.vec3(qvel_in[worldid, 3], qvel_in[worldid, 4], qvel_in[worldid, 5])
-    u = wp.cw_mul(kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, wp.cw_mul(inertia, w))
+    u = wp.cw_mul(p.kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, wp.cw_mul(p.inertia, w))
 
-    cmd = mix(c[0], u, arm_d, yaw_coeff) / max_thrust
+    cmd = mix(c[0], u, p.arm_d, p.yaw_coeff) / p.max_thrust
     cmd = wp.vec4(
         wp.clamp(cmd[0], 0.0, 1.0), wp.clamp(cmd[1], 0.0, 1.0), wp.clamp(cmd[2], 0.0, 1.0), wp.clamp(cmd[3], 0.0, 1.0)
     )
@@ -121,25 +142,19 @@ def ctbr_controller(
     motor_cmd_out[worldid, 2] = cmd[2]
     motor_cmd_out[worldid, 3] = cmd[3]
 
-    thrusts = cmd * max_thrust
+    thrusts = cmd * p.max_thrust
     q = wp.vec4(qpos_in[worldid, 3], qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
     force_world = quat_rotate_wxyz(q, wp.vec3(0.0, 0.0, thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]))
-    torque_world = quat_rotate_wxyz(q, motor_torque(thrusts, arm_d, yaw_coeff))
+    torque_world = quat_rotate_wxyz(q, motor_torque(thrusts, p.arm_d, p.yaw_coeff))
     # mujoco-warp's xfrc_applied is (force, torque), world frame, at the body's centre of mass.
-    xfrc_applied_out[worldid, body_id] = wp.spatial_vector(force_world, torque_world)
+    xfrc_applied_out[worldid, p.body_id] = wp.spatial_vector(force_world, torque_world)
 
 
-@wp.kernel
-def cartpole_force(
-    # Model:
-    ctrl_scale: float,
-    # Data in:
-    action_in: wp.array2d(dtype=float),
-    # Data out:
-    ctrl_out: wp.array2d(dtype=float),
-):
-    worldid = wp.tid()
-    a = action_in[worldid, 0]
-    if not wp.isfinite(a):
-        a = 0.0
-    ctrl_out[worldid, 0] = wp.clamp(a, -1.0, 1.0) * ctrl_scale
+def ctbr_control(p: CtbrParams, data: mjw.Data, action: wp.array, motor_cmd: wp.array) -> None:
+    """Launch the controller over the worlds of `data` (a shard's views: action and motor_cmd too)."""
+    wp.launch(
+        ctbr_controller,
+        data.nworld,
+        inputs=[p, data.qpos, data.qvel, action],
+        outputs=[data.xfrc_applied, motor_cmd],
+    )

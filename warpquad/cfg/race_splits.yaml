@@ -12,13 +12,13 @@ termination:
 race:
   track: split_s
   gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
-  gate_bonus: 5.0
   start_gate: random
 reward:
   progress: 1.0
   orientation: -0.2
   crash: -5.0
   alive: 0.1
+  gate_bonus: 5.0             # on passing the target gate
 ppo:
   learning_rate: 1.0e-3
   schedule: adaptive

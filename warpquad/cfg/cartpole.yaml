@@ -9,10 +9,10 @@ sim:
   substeps: 2          # 0.04 s per step, as in InvertedPendulum
 termination:
   episode_length_s: 40.0   # 1,000 steps
-  cartpole_max_angle_rad: 0.2
-  cartpole_max_pos: 1.0
-reset:
-  cartpole_noise: 0.01
+cartpole:
+  max_angle_rad: 0.2
+  max_pos: 1.0
+  reset_noise: 0.01
 ppo:
   learning_rate: 3.0e-3
   schedule: fixed

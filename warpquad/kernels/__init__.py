@@ -1,1 +1,0 @@
-"""Warp kernels of warpquad: the controller, the task kernels and the masked resets."""

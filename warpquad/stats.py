@@ -1,0 +1,257 @@
+"""Episode statistics: one enum of accumulated sums, and the metrics every log reads from them.
+
+The task kernels add each finished episode's figures with atomics into a per-step block
+(`Stat` indexes it; a sharded CPU env has one block per shard, since shards run in parallel
+threads). At the end of every env step one small kernel (`fold_step`, in the captured graph)
+turns the step's blocks into the values of `extras["log"]` and adds them to the run totals that
+`episode_stats()` reads once per PPO iteration. Names, counts and log keys all derive from
+`Stat`, `Term` and each task's `METRICS`, so nothing is listed twice.
+"""
+
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+
+class Term(enum.IntEnum):
+    """Reward terms; each is summed per episode and logged as `Episode_Reward/<name>`."""
+
+    PROGRESS = 0
+    ORIENTATION = 1
+    CRASH = 2
+    ALIVE = 3
+    GATE = 4
+
+
+NUM_TERMS = wp.constant(len(Term))
+
+
+class Stat(enum.IntEnum):
+    """Sums over the finished episodes, in the order of the statistics block."""
+
+    EPISODES = 0
+    CRASHES = 1  # terminated by a crash (a non-finite state included)
+    TIME_OUTS = 2  # reached the time limit
+    NAN_RESETS = 3  # reset because the state or the action went non-finite
+    RETURN = 4
+    LENGTH = 5  # policy steps
+    DISTANCE_MEAN = 6  # the episode's mean distance to its target (m)
+    FINAL_DISTANCE = 7  # distance at a time-out (m)
+    GATES = 8  # gates passed
+    LAPS = 9  # laps completed (per-episode sum)
+    LAP_COUNT = 10  # laps completed (count of timed laps)
+    LAP_TIME = 11  # sum of lap times (s)
+    BEST_LAP = 12  # min, not a sum; NO_LAP when no lap was flown
+    REWARD = 13  # first of NUM_TERMS per-term reward sums (REWARD + Term)
+
+
+NUM_STATS = int(Stat.REWARD) + len(Term)
+NO_LAP = 1.0e9
+STATS_BLOCK = wp.constant(NUM_STATS)
+BEST_LAP_INDEX = wp.constant(int(Stat.BEST_LAP))
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A logged value: `num` summed over the episodes, divided by `den` (None: the sum itself)."""
+
+    key: str
+    num: int
+    den: int | None = int(Stat.EPISODES)
+
+
+def reward_metrics(terms: tuple[Term, ...]) -> tuple[Metric, ...]:
+    """Mean per-episode sum of each reward term, keyed like Isaac Lab and mjlab."""
+    return tuple(Metric(f"Episode_Reward/{t.name.lower()}", int(Stat.REWARD) + int(t)) for t in terms)
+
+
+EPISODE_METRICS = (
+    Metric("crash_rate", Stat.CRASHES),
+    Metric("episode_return", Stat.RETURN),
+    Metric("episode_length", Stat.LENGTH),
+    Metric("nan_resets", Stat.NAN_RESETS, None),
+)
+DISTANCE_METRICS = (
+    Metric("distance_to_target_mean", Stat.DISTANCE_MEAN),
+    Metric("final_distance", Stat.FINAL_DISTANCE, Stat.TIME_OUTS),
+)
+GATE_METRICS = (
+    Metric("gates_passed_mean", Stat.GATES),
+    Metric("laps_mean", Stat.LAPS),
+    Metric("laps_completed", Stat.LAP_COUNT, None),
+    Metric("lap_time_mean_s", Stat.LAP_TIME, Stat.LAP_COUNT),
+    Metric("lap_time_best_s", Stat.BEST_LAP, None),
+)
+
+
+def clear(stats: np.ndarray | wp.array) -> None:
+    """Zero a statistics block (or rows of blocks); the best lap resets to NO_LAP."""
+    stats[..., :] = 0.0
+    stats[..., int(Stat.BEST_LAP)] = NO_LAP
+
+
+def means(totals: np.ndarray, metrics: tuple[Metric, ...]) -> dict[str, float]:
+    """The metrics of a block of sums (NaN where nothing was counted), plus the two counts."""
+    out = {"episodes": float(totals[Stat.EPISODES]), "time_outs": float(totals[Stat.TIME_OUTS])}
+    for m in metrics:
+        if m.num == Stat.BEST_LAP:
+            out[m.key] = float(totals[m.num]) if totals[Stat.LAP_COUNT] > 0 else math.nan
+        elif m.den is None:
+            out[m.key] = float(totals[m.num])
+        else:
+            out[m.key] = float(totals[m.num]) / float(totals[m.den]) if totals[m.den] > 0 else math.nan
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Device side
+
+
+@wp.func
+def record_episode(
+    stats: wp.array(dtype=float),
+    crashed: bool,
+    time_out: bool,
+    non_finite: bool,
+    ep_return: float,
+    length: int,
+    distance_mean: float,
+    final_distance: float,
+):
+    """Add one finished episode to the step's block."""
+    wp.atomic_add(stats, Stat.EPISODES, 1.0)
+    wp.atomic_add(stats, Stat.RETURN, ep_return)
+    wp.atomic_add(stats, Stat.LENGTH, float(length))
+    wp.atomic_add(stats, Stat.DISTANCE_MEAN, distance_mean)
+    if crashed:
+        wp.atomic_add(stats, Stat.CRASHES, 1.0)
+    if time_out:
+        wp.atomic_add(stats, Stat.TIME_OUTS, 1.0)
+        wp.atomic_add(stats, Stat.FINAL_DISTANCE, final_distance)
+    if non_finite:
+        wp.atomic_add(stats, Stat.NAN_RESETS, 1.0)
+
+
+@wp.func
+def record_terms(stats: wp.array(dtype=float), term_sum: wp.array2d(dtype=float), worldid: int):
+    """Add a finished episode's per-term reward sums."""
+    for k in range(NUM_TERMS):
+        wp.atomic_add(stats, Stat.REWARD + k, term_sum[worldid, k])
+
+
+@wp.func
+def record_lap(stats: wp.array(dtype=float), lap_time: float):
+    """Add one completed lap."""
+    wp.atomic_add(stats, Stat.LAP_TIME, lap_time)
+    wp.atomic_add(stats, Stat.LAP_COUNT, 1.0)
+    wp.atomic_min(stats, Stat.BEST_LAP, lap_time)
+
+
+@wp.kernel
+def fold_step(
+    # Model:
+    num_shards: int,
+    metric_num: wp.array(dtype=int),
+    metric_den: wp.array(dtype=int),
+    # Data in and out:
+    step_io: wp.array(dtype=float),
+    totals_io: wp.array(dtype=float),
+    # Data out:
+    log_out: wp.array(dtype=float),
+):
+    """After every env step (one thread): the step's metrics into `log_out` (held when no episode
+    ended in the step), the step's sums added to the run totals, the step's blocks cleared."""
+    episodes = float(0.0)
+    for s in range(num_shards):
+        episodes += step_io[s * STATS_BLOCK + Stat.EPISODES]
+    if episodes > 0.0:
+        for i in range(metric_num.shape[0]):
+            num = float(0.0)
+            den = float(0.0)
+            best = float(NO_LAP)
+            for s in range(num_shards):
+                num += step_io[s * STATS_BLOCK + metric_num[i]]
+                best = wp.min(best, step_io[s * STATS_BLOCK + BEST_LAP_INDEX])
+                if metric_den[i] >= 0:
+                    den += step_io[s * STATS_BLOCK + metric_den[i]]
+            if metric_num[i] == BEST_LAP_INDEX:
+                log_out[i] = wp.where(best < NO_LAP, best, log_out[i])
+            elif metric_den[i] < 0:
+                log_out[i] = num
+            elif den > 0.0:
+                log_out[i] = num / den
+    for k in range(STATS_BLOCK):
+        total = float(0.0)
+        best = totals_io[BEST_LAP_INDEX]
+        for s in range(num_shards):
+            total += step_io[s * STATS_BLOCK + k]
+            best = wp.min(best, step_io[s * STATS_BLOCK + k])
+            step_io[s * STATS_BLOCK + k] = wp.where(k == BEST_LAP_INDEX, NO_LAP, 0.0)
+        if k == BEST_LAP_INDEX:
+            totals_io[k] = best
+        else:
+            totals_io[k] = totals_io[k] + total
+
+
+class EpisodeStats:
+    """The step blocks, run totals and log buffer of one env, and their host-side reading.
+
+    Args:
+        metrics: What the task logs.
+        num_shards: Statistics blocks written in parallel (one per CPU world shard).
+        device: Warp device.
+    """
+
+    def __init__(self, metrics: tuple[Metric, ...], num_shards: int, device: str) -> None:
+        import torch
+
+        self.metrics = metrics
+        self.num_shards = num_shards
+        self.keys = tuple(m.key for m in metrics)
+        with wp.ScopedDevice(device):
+            self.step = wp.zeros(num_shards * NUM_STATS, dtype=float)
+            self.totals = wp.zeros(NUM_STATS, dtype=float)
+            self.log = wp.zeros(len(metrics), dtype=float)
+            self._num = wp.array([int(m.num) for m in metrics], dtype=int)
+            self._den = wp.array([-1 if m.den is None else int(m.den) for m in metrics], dtype=int)
+        self.step_t = wp.to_torch(self.step).view(num_shards, NUM_STATS)
+        self.totals_t = wp.to_torch(self.totals)
+        self.log_t = wp.to_torch(self.log)
+        self._torch = torch
+        self.clear()
+        self.step_t[:] = self.totals_t  # cleared step blocks: zeros and NO_LAP
+
+    def block(self, shard_index: int) -> wp.array:
+        """The statistics block a shard's kernels add to."""
+        return self.step[shard_index * NUM_STATS : (shard_index + 1) * NUM_STATS]
+
+    def launch_fold(self) -> None:
+        """Fold the step's blocks into the log values and the totals (one thread; in the graph)."""
+        wp.launch(
+            fold_step,
+            1,
+            inputs=[self.num_shards, self._num, self._den],
+            outputs=[self.step, self.totals, self.log],
+        )
+
+    def log_dict(self) -> dict:
+        """The step's `extras["log"]`: fresh tensors, so a logger that keeps them per step
+        (rsl-rl's stock one does) sees each step's value, not the last one."""
+        return dict(zip(self.keys, self.log_t.clone().unbind(), strict=True))
+
+    def read(self, clear: bool) -> dict[str, float]:
+        """The metrics over the episodes finished since the last clear (one host sync)."""
+        out = means(self.totals_t.cpu().numpy().astype(np.float64), self.metrics)
+        if clear:
+            self.clear()
+        return out
+
+    def clear(self) -> None:
+        clear(self.totals_t)

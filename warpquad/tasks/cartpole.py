@@ -1,0 +1,148 @@
+"""Cart-pole (the recipe's stage 1, Gymnasium's InvertedPendulum shape): +1 per alive step.
+
+The episode ends when the pole tilts past `cartpole.max_angle_rad`, the cart leaves
++-`cartpole.max_pos`, the state or action goes non-finite, or at the time limit (1,000 steps).
+"""
+
+import warp as wp
+
+from warpquad.config import ASSET_DIR, CartpoleTaskConfig
+from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step
+from warpquad.math import is_finite_row
+from warpquad.sim import Shard
+from warpquad.stats import EPISODE_METRICS, Term, reward_metrics
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+CTRL_SCALE = 3.0  # the actuator's ctrlrange, as in Gymnasium's InvertedPendulum
+
+
+@wp.struct
+class CartpoleParams:
+    max_angle: float
+    max_pos: float
+    max_episode_steps: int
+    reset_noise: float
+
+
+@wp.kernel
+def cartpole_force(
+    # Model:
+    ctrl_scale: float,
+    # Data in:
+    action_in: wp.array2d(dtype=float),
+    # Data out:
+    ctrl_out: wp.array2d(dtype=float),
+):
+    """Action in [-1, 1] -> the cart's motor control (a non-finite action pushes nothing)."""
+    worldid = wp.tid()
+    a = action_in[worldid, 0]
+    if not wp.isfinite(a):
+        a = 0.0
+    ctrl_out[worldid, 0] = wp.clamp(a, -1.0, 1.0) * ctrl_scale
+
+
+@wp.func
+def cartpole_spawn(
+    worldid: int, c: CartpoleParams, qpos_out: wp.array2d(dtype=float), qvel_out: wp.array2d(dtype=float), env: EnvBuffers
+):
+    state = env.rng[worldid]
+    for i in range(2):
+        qpos_out[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
+        qvel_out[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
+    env.rng[worldid] = state
+    begin_episode(worldid, env)
+
+
+@wp.func
+def cartpole_observation(
+    worldid: int, qpos_in: wp.array2d(dtype=float), qvel_in: wp.array2d(dtype=float), env: EnvBuffers
+):
+    """Cart position, pole angle, and their velocities."""
+    env.obs[worldid, 0] = qpos_in[worldid, 0]
+    env.obs[worldid, 1] = qpos_in[worldid, 1]
+    env.obs[worldid, 2] = qvel_in[worldid, 0]
+    env.obs[worldid, 3] = qvel_in[worldid, 1]
+
+
+@wp.kernel
+def cartpole_step(
+    # Model:
+    c: CartpoleParams,
+    # Data in and out (a reset rewrites the state):
+    qpos_io: wp.array2d(dtype=float),
+    qvel_io: wp.array2d(dtype=float),
+    # Env buffers (in and out):
+    env: EnvBuffers,
+):
+    """After the physics substeps: reward, termination, the reset of a finished env, the observation."""
+    worldid = wp.tid()
+    finite = is_finite_row(qpos_io, worldid) and is_finite_row(qvel_io, worldid) and is_finite_row(env.action, worldid)
+    steps = env.episode_length[worldid] + 1
+    fell = not finite
+    if finite:
+        fell = wp.abs(qpos_io[worldid, 1]) > c.max_angle or wp.abs(qpos_io[worldid, 0]) > c.max_pos
+    time_out = (not fell) and steps >= c.max_episode_steps
+    reward = wp.where(fell, 0.0, 1.0)
+    env.term_sum[worldid, Term.ALIVE] = env.term_sum[worldid, Term.ALIVE] + reward
+    if close_step(worldid, reward, steps, fell, time_out, fell, not finite, 0.0, 0.0, env):
+        cartpole_spawn(worldid, c, qpos_io, qvel_io, env)
+    cartpole_observation(worldid, qpos_io, qvel_io, env)
+
+
+@wp.kernel
+def cartpole_reset(
+    # Model:
+    c: CartpoleParams,
+    # Data out:
+    qpos_out: wp.array2d(dtype=float),
+    qvel_out: wp.array2d(dtype=float),
+    # Env buffers (out):
+    env: EnvBuffers,
+):
+    """A new episode in every env, and its observation (`env.reset()`)."""
+    worldid = wp.tid()
+    cartpole_spawn(worldid, c, qpos_out, qvel_out, env)
+    cartpole_observation(worldid, qpos_out, qvel_out, env)
+
+
+class CartpoleEnv(WarpEnv):
+    """The recipe's stage 1: balance a pole, +1 per alive step, 1,000-step cap."""
+
+    cfg: CartpoleTaskConfig
+    num_obs = 4
+    num_actions = 1
+    terms = (Term.ALIVE,)
+    metrics = EPISODE_METRICS + reward_metrics(terms)
+
+    def _mjcf(self):
+        return ASSET_DIR / "cartpole.xml"
+
+    def cartpole_params(self) -> CartpoleParams:
+        cc = self.cfg.cartpole
+        c = CartpoleParams()
+        c.max_angle = cc.max_angle_rad
+        c.max_pos = cc.max_pos
+        c.max_episode_steps = self.max_episode_length
+        c.reset_noise = cc.reset_noise
+        return c
+
+    def _launch_control(self, s: Shard) -> None:
+        wp.launch(cartpole_force, s.n, inputs=[CTRL_SCALE, s.view(self._action)], outputs=[s.data.ctrl])
+
+    def _launch_post_physics(self, s: Shard) -> None:
+        wp.launch(
+            cartpole_step,
+            s.n,
+            inputs=[self.cartpole_params()],
+            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s)],
+        )
+
+    def _launch_reset(self, s: Shard) -> None:
+        wp.launch(
+            cartpole_reset,
+            s.n,
+            inputs=[self.cartpole_params()],
+            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s)],
+        )

@@ -1,0 +1,229 @@
+"""What every quadcopter task shares: the CTBR-controlled vehicle, the recipe's reward terms,
+the spawn tail and the episode bookkeeping, as @wp.funcs, and `QuadEnv`, their base env.
+
+Reward terms (recipe): progress = potential(t) - potential(t-1) with potential = -|p - target|,
+orientation = w_orientation |q_xyz|, crash on a terminating crash, alive on every other step.
+Each term is paid through `pay`, which also sums it per episode for `Episode_Reward/<term>`.
+"""
+
+from abc import abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+from warpquad.config import QuadTaskConfig
+from warpquad.control import ctbr_control, ctbr_params
+from warpquad.env import EnvBuffers, EnvView, WarpEnv, begin_episode, close_step
+from warpquad.math import in_box, is_finite_row, potential
+from warpquad.sim import Shard
+from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, Term, reward_metrics
+from warpquad.vehicle import load_vehicle
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+QUAD_TERMS = (Term.PROGRESS, Term.ORIENTATION, Term.CRASH, Term.ALIVE)
+
+
+@wp.struct
+class QuadParams:
+    """Reward weights and termination constants shared by the quadcopter tasks."""
+
+    world_low: wp.vec3
+    world_high: wp.vec3
+    max_episode_steps: int
+    w_progress: float
+    w_orientation: float
+    r_crash: float
+    r_alive: float
+
+
+@wp.struct
+class QuadBuffers:
+    """Per-env buffers of the quadcopter tasks (one shard's views)."""
+
+    potential: wp.array(dtype=float)
+    distance_sum: wp.array(dtype=float)
+
+
+@wp.func
+def pay(env: EnvBuffers, worldid: int, term: int, value: float) -> float:
+    """A reward term's value, added to its per-episode sum."""
+    env.term_sum[worldid, term] = env.term_sum[worldid, term] + value
+    return value
+
+
+@wp.func
+def body_position(qpos: wp.array2d(dtype=float), worldid: int) -> wp.vec3:
+    return wp.vec3(qpos[worldid, 0], qpos[worldid, 1], qpos[worldid, 2])
+
+
+@wp.func
+def state_is_finite(
+    worldid: int, qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), env: EnvBuffers
+) -> bool:
+    return is_finite_row(qpos, worldid) and is_finite_row(qvel, worldid) and is_finite_row(env.action, worldid)
+
+
+@wp.func
+def shaping_reward(
+    worldid: int,
+    p: QuadParams,
+    pos: wp.vec3,
+    target: wp.vec3,
+    qpos: wp.array2d(dtype=float),
+    env: EnvBuffers,
+    qb: QuadBuffers,
+) -> float:
+    """Progress toward `target` (the potential advances) plus the orientation penalty."""
+    phi = potential(pos, target)
+    progress = phi - qb.potential[worldid]
+    qb.potential[worldid] = phi
+    q_xyz = wp.vec3(qpos[worldid, 4], qpos[worldid, 5], qpos[worldid, 6])
+    return pay(env, worldid, Term.PROGRESS, p.w_progress * progress) + pay(
+        env, worldid, Term.ORIENTATION, p.w_orientation * wp.length(q_xyz)
+    )
+
+
+@wp.func
+def crash_or_alive(worldid: int, p: QuadParams, crashed: bool, env: EnvBuffers) -> float:
+    if crashed:
+        return pay(env, worldid, Term.CRASH, p.r_crash)
+    return pay(env, worldid, Term.ALIVE, p.r_alive)
+
+
+@wp.func
+def close_quad_step(
+    worldid: int,
+    reward: float,
+    dist: float,
+    steps: int,
+    terminated: bool,
+    time_out: bool,
+    crashed: bool,
+    non_finite: bool,
+    env: EnvBuffers,
+    qb: QuadBuffers,
+) -> bool:
+    """`close_step` with the distance statistics; returns whether the episode ended."""
+    dist_sum = qb.distance_sum[worldid] + dist
+    qb.distance_sum[worldid] = dist_sum
+    return close_step(
+        worldid, reward, steps, terminated, time_out, crashed, non_finite, dist_sum / float(steps), dist, env
+    )
+
+
+@wp.func
+def spawn_tail(
+    worldid: int,
+    pos: wp.vec3,
+    quat: wp.vec4,
+    max_lin_vel: float,
+    max_ang_vel: float,
+    target: wp.vec3,
+    rng_state: wp.uint32,
+    qpos_out: wp.array2d(dtype=float),
+    qvel_out: wp.array2d(dtype=float),
+    env: EnvBuffers,
+    qb: QuadBuffers,
+):
+    """The end of every quadcopter spawn: the pose, random velocities, the RNG state written back,
+    the potential on the new target and zeroed episode counters."""
+    state = rng_state
+    for i in range(3):
+        qpos_out[worldid, i] = pos[i]
+        qvel_out[worldid, i] = wp.randf(state, -max_lin_vel, max_lin_vel)
+        qvel_out[worldid, 3 + i] = wp.randf(state, -max_ang_vel, max_ang_vel)
+    for i in range(4):
+        qpos_out[worldid, 3 + i] = quat[i]
+    env.rng[worldid] = state
+    begin_episode(worldid, env)
+    qb.potential[worldid] = potential(pos, target)
+    qb.distance_sum[worldid] = 0.0
+
+
+@wp.func
+def state_observation(worldid: int, qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), env: EnvBuffers):
+    """The recipe's 13-d state: position, quaternion w,x,y,z, world linear velocity, body rates."""
+    for i in range(7):
+        env.obs[worldid, i] = qpos[worldid, i]
+    for i in range(6):
+        env.obs[worldid, 7 + i] = qvel[worldid, i]
+
+
+@wp.func
+def world_in_box(pos: wp.vec3, p: QuadParams) -> bool:
+    return in_box(pos, p.world_low, p.world_high)
+
+
+@dataclass
+class QuadView(EnvView):
+    """`EnvView` plus the quadcopter buffers."""
+
+    potential: torch.Tensor
+    """Progress potential of the current target (-distance, m)."""
+    motor_commands: torch.Tensor
+    """Normalized motor commands of the last substep (num_envs x 4)."""
+
+
+class QuadEnv(WarpEnv):
+    """A quadcopter flown through the CTBR controller; base of the hover and race tasks."""
+
+    cfg: QuadTaskConfig
+    view: QuadView
+    view_cls = QuadView
+    num_actions = 4
+    terms = QUAD_TERMS
+    metrics = EPISODE_METRICS + DISTANCE_METRICS + reward_metrics(QUAD_TERMS)
+
+    def __init__(self, cfg: QuadTaskConfig, device: str = "cpu") -> None:
+        self.vehicle = load_vehicle(cfg.vehicle)
+        self.ctbr = ctbr_params(self.vehicle, cfg.controller)
+        super().__init__(cfg, device)
+
+    def _mjcf(self):
+        return self.vehicle.mjm
+
+    def _alloc_task_buffers(self) -> None:
+        n = self.num_envs
+        self._motor_cmd = wp.zeros((n, 4), dtype=float)
+        self._potential = wp.zeros(n, dtype=float)
+        self._distance_sum = wp.zeros(n, dtype=float)
+
+    def quad_params(self, world_low, world_high) -> QuadParams:
+        r = self.cfg.reward
+        p = QuadParams()
+        p.world_low = wp.vec3(*world_low)
+        p.world_high = wp.vec3(*world_high)
+        p.max_episode_steps = self.max_episode_length
+        p.w_progress = r.progress
+        p.w_orientation = r.orientation
+        p.r_crash = r.crash
+        p.r_alive = r.alive
+        return p
+
+    def quad_buffers(self, s: Shard) -> QuadBuffers:
+        b = QuadBuffers()
+        b.potential = s.view(self._potential)
+        b.distance_sum = s.view(self._distance_sum)
+        return b
+
+    def _launch_control(self, s: Shard) -> None:
+        ctbr_control(self.ctbr, s.data, s.view(self._action), s.view(self._motor_cmd))
+
+    def _make_view(self, **task) -> QuadView:
+        return super()._make_view(
+            potential=wp.to_torch(self._potential), motor_commands=wp.to_torch(self._motor_cmd), **task
+        )
+
+    @property
+    def motor_commands(self) -> torch.Tensor:
+        """Normalized motor commands of the last substep (num_envs x 4), a view."""
+        return self.view.motor_commands
+
+    @property
+    @abstractmethod
+    def world_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners of the box whose exit is a crash (m)."""
