@@ -26,8 +26,8 @@ import torch
 import warp as wp
 
 import warpquad
-import warpquad.env
 from warpquad.sim import Shard, Simulator
+from warpquad.tasks.quad import QuadEnv
 
 try:  # run as a script (bench/ on sys.path) or as a module
     from fused_quad import fused_quad_step
@@ -51,7 +51,7 @@ def bench(task: str, device: str, num_envs: int, iters: int, repeats: int, overr
 
     # Raw: a second simulator of the same size and shards, substeps x mjw.step, constant hover wrench.
     raw_sim = Simulator(sim.mjm, num_envs, device, env.physics_dt, num_shards=env.num_shards)
-    raw_sim.qpos.copy_(sim.qpos)
+    raw_sim.qpos.copy_(env.view.qpos)
     if hasattr(env, "vehicle"):
         xf = wp.to_torch(raw_sim.data.xfrc_applied)
         xf[:, env.vehicle.body_id, 2] = env.vehicle.mass * env.vehicle.gravity
@@ -92,8 +92,12 @@ def bench(task: str, device: str, num_envs: int, iters: int, repeats: int, overr
     }
 
 
-def _fused_step(env: warpquad.env.QuadEnv) -> Callable[[], None]:
-    """A graph of the hand-fused quadrotor kernel over the env's batch, hovering from rest."""
+def _fused_step(env: QuadEnv) -> Callable[[], None]:
+    """A graph of the hand-fused quadrotor kernel over the env's batch, hovering from rest.
+
+    The state arrays live in `launch`'s closure, which the captured graph's replay keeps alive
+    (`Simulator.capture`): freed under a replaying graph, they were the illegal memory access
+    (CUDA error 700) this benchmark hit at 262,144 envs on an H100."""
     v, c, n = env.vehicle, env.cfg.controller, env.num_envs
     with wp.ScopedDevice(env.wp_device):
         command = wp.full(n, wp.vec4(v.mass * v.gravity, 0.0, 0.0, 0.0), dtype=wp.vec4)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 import warp as wp
+
+import warpquad
 
 from tests.reference import ctbr, random_unit_quats
 from warpquad.config import ControllerConfig
@@ -12,7 +15,7 @@ from warpquad.config import ControllerConfig
 
 def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray):
     """One substep of the controller kernel (action decoding, rate loop, mixer)."""
-    from warpquad.kernels.control import ctbr_controller
+    from warpquad.control import ctbr_controller, ctbr_params
 
     n = qpos.shape[0]
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device="cpu")
@@ -21,16 +24,7 @@ def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.
         ctbr_controller,
         n,
         inputs=[
-            vehicle.mass,
-            vehicle.gravity,
-            wp.vec2(*ctrl.f_des_g_range),
-            wp.vec3(*ctrl.rate_limit_rad_s),
-            vehicle.body_id,
-            wp.vec3(*vehicle.inertia),
-            vehicle.arm_d,
-            vehicle.yaw_torque_coeff,
-            vehicle.max_thrust,
-            wp.vec3(*ctrl.kp),
+            ctbr_params(vehicle, ctrl),
             wp.array(qpos.astype(np.float32), device="cpu"),
             wp.array(qvel.astype(np.float32), device="cpu"),
             wp.array(action.astype(np.float32), device="cpu"),
@@ -65,47 +59,52 @@ def test_controller_nonfinite_action_is_safe(cf2):
     assert np.isfinite(xfrc).all() and np.isfinite(motor).all()
 
 
+@pytest.fixture(scope="module")
+def one_substep_env():
+    """Steps of one controller + physics substep (the post-physics kernel changes nothing here:
+    level flight at 1 m stays in the box and far from the time limit)."""
+    return warpquad.make_env("hover", num_envs=4, sim__substeps=1)
+
+
+def _place_level(env) -> None:
+    env.reset()
+    env.view.qpos[:, :3] = torch.tensor([0.0, 0.0, 1.0])
+    env.view.qpos[:, 3:7] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    env.view.qvel.zero_()
+    env.episode_length_buf = torch.zeros(env.num_envs, dtype=torch.int32)
+
+
 def _one_physics_step(env, action: list[float]) -> np.ndarray:
     """Level, at rest, one controller + physics substep: returns the new body rates."""
-    env.reset()
-    env.sim.qpos[:, :3] = torch.tensor([0.0, 0.0, 1.0])
-    env.sim.qpos[:, 3:7] = torch.tensor([1.0, 0.0, 0.0, 0.0])
-    env.sim.qvel.zero_()
-    env._action_t[:] = torch.tensor(action)
-    with wp.ScopedDevice("cpu"):
-        env._launch_control()
-        env.sim.step()
-    return env.sim.qvel[0, 3:6].numpy().copy()
+    _place_level(env)
+    env.step(torch.tensor([action] * env.num_envs))
+    return env.view.qvel[0, 3:6].numpy().copy()
 
 
-def test_positive_rate_commands_accelerate_positively(hover_env):
+def test_positive_rate_commands_accelerate_positively(one_substep_env):
     for axis in range(3):
         action = [0.0, 0.0, 0.0, 0.0]
         action[1 + axis] = 0.5
-        w = _one_physics_step(hover_env, action)
+        w = _one_physics_step(one_substep_env, action)
         assert w[axis] > 1e-3, f"axis {axis}: {w}"
         others = [w[j] for j in range(3) if j != axis]
         assert max(abs(x) for x in others) < 1e-3 * abs(w[axis]) + 1e-6
         # And the opposite command the opposite way.
         action[1 + axis] = -0.5
-        assert _one_physics_step(hover_env, action)[axis] < -1e-3
+        assert _one_physics_step(one_substep_env, action)[axis] < -1e-3
 
 
-def test_hover_thrust_holds_altitude(hover_env):
+def test_hover_thrust_holds_altitude(one_substep_env):
     """f_des = 1 g with zero rates from rest: drift < 1 cm over 1 s."""
-    env = hover_env
-    env.reset()
-    env.sim.qpos[:, :3] = torch.tensor([0.0, 0.0, 1.0])
-    env.sim.qpos[:, 3:7] = torch.tensor([1.0, 0.0, 0.0, 0.0])
-    env.sim.qvel.zero_()
+    env = one_substep_env
+    _place_level(env)
     lo, hi = env.cfg.controller.f_des_g_range
     a_thrust = 2.0 * (1.0 - lo) / (hi - lo) - 1.0
-    env._action_t[:] = torch.tensor([a_thrust, 0.0, 0.0, 0.0])
-    start = env.sim.qpos[:, :3].clone()
-    with wp.ScopedDevice("cpu"):
-        for _ in range(int(round(1.0 / env.physics_dt))):
-            env._launch_control()
-            env.sim.step()
-    drift = (env.sim.qpos[:, :3] - start).norm(dim=1).max().item()
+    action = torch.tensor([[a_thrust, 0.0, 0.0, 0.0]] * env.num_envs)
+    start = env.view.qpos[:, :3].clone()
+    for _ in range(int(round(1.0 / env.physics_dt))):
+        _, _, done, _ = env.step(action)
+        assert not done.any()
+    drift = (env.view.qpos[:, :3] - start).norm(dim=1).max().item()
     assert drift < 0.01, drift
     np.testing.assert_allclose(env.motor_commands[0].numpy(), env.vehicle.hover_motor_cmd, rtol=1e-4)

@@ -92,3 +92,29 @@ def test_eulerdamp_trap_is_pinned():
     stuck = fall(xml.replace(' eulerdamp="disable"', ""))
     # If a mujoco-warp release fixes the trap this goes non-zero; then the flag is merely harmless.
     assert stuck < 1e-6, "mujoco-warp no longer freezes with eulerdamp on: the workaround can be revisited"
+
+
+@wp.kernel
+def _count_up(counter_io: wp.array(dtype=int)):
+    counter_io[wp.tid()] += 1
+
+
+def test_replay_keeps_the_captured_buffers_alive(cf2):
+    """A graph holds raw pointers only: what its launches use must live as long as its replay.
+    (A benchmark's state arrays, freed under a CUDA graph, were an illegal memory access.)"""
+    import gc
+    import weakref
+
+    sim = Simulator(cf2.mjm, 4, "cpu", physics_dt=0.005)
+
+    def make_replay():
+        counter = wp.zeros(4, dtype=int, device="cpu")
+        replay = sim.capture(lambda s: wp.launch(_count_up, 4, outputs=[counter], device="cpu"))
+        return replay, weakref.ref(counter)
+
+    replay, counter_ref = make_replay()
+    gc.collect()
+    assert counter_ref() is not None, "the captured array was freed while its graph can still replay"
+    replay()
+    replay()
+    np.testing.assert_array_equal(counter_ref().numpy(), [3, 3, 3, 3])  # the warm-up run + 2 replays

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 import torch
-import warp as wp
 
 import warpquad
 from warpquad.config import ConfigError
@@ -84,9 +83,9 @@ def race_env():
 
 
 def _place(env, pos, vel=(0.0, 0.0, 0.0)):
-    env.sim.qpos[:] = torch.tensor([*pos, *LEVEL])
-    env.sim.qvel.zero_()
-    env.sim.qvel[:, :3] = torch.tensor(vel)
+    env.view.qpos[:] = torch.tensor([*pos, *LEVEL])
+    env.view.qvel.zero_()
+    env.view.qvel[:, :3] = torch.tensor(vel)
 
 
 def test_gate_pass_advances_once_without_progress_jump(race_env):
@@ -97,19 +96,19 @@ def test_gate_pass_advances_once_without_progress_jump(race_env):
     env.target_gate[:] = 1
     start = gates[1] + np.array([0.2, 0.0, 0.0])
     _place(env, start)
-    env._potential.assign(wp.array(np.full(env.num_envs, -0.2, dtype=np.float32), device="cpu"))
-    env._episode_length.zero_()
-    env._gates_passed.zero_()
+    env.view.potential[:] = -0.2
+    env.view.episode_length.zero_()
+    env.view.gates_passed.zero_()
     lo, hi = env.cfg.controller.f_des_g_range
     hover = 2.0 * (1.0 - lo) / (hi - lo) - 1.0
     action = torch.tensor([[hover, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1)
     obs, r, d, _ = env.step(action)
-    pos = env.sim.qpos[:, :3].numpy()
+    pos = env.view.qpos[:, :3].numpy()
     # Passed (within 0.5 m): bonus once, target advanced to gate 2, observation shows gate 2.
     assert (env.target_gate == 2).all() and (env.gates_passed == 1).all()
     np.testing.assert_allclose(obs["policy"][:, 13:16].numpy(), np.tile(gates[2], (env.num_envs, 1)), atol=1e-6)
     d_old = np.linalg.norm(pos - gates[1], axis=1)
-    expected = (-d_old - -0.2) - 0.0 + env.cfg.race.gate_bonus + env.cfg.reward.alive
+    expected = (-d_old - -0.2) - 0.0 + env.cfg.reward.gate_bonus + env.cfg.reward.alive
     np.testing.assert_allclose(r.numpy(), expected, atol=1e-4)
     # The potential now refers to gate 2: the next step's progress is small, not a jump.
     _, r2, _, _ = env.step(action)
@@ -125,7 +124,7 @@ def test_random_start_gates_cover_every_gate():
     assert set(targets.tolist()) == set(range(env.num_gates))
     gates = np.array([g.position for g in env.track.gates])
     start = (targets - 1) % env.num_gates
-    dist = np.linalg.norm(env.sim.qpos[:, :3].numpy() - gates[start], axis=1)
+    dist = np.linalg.norm(env.view.qpos[:, :3].numpy() - gates[start], axis=1)
     assert dist.max() <= math.sqrt(3) * env.cfg.race.spawn_pos_noise + 1e-5
 
 
@@ -133,7 +132,7 @@ def test_fixed_start_uses_track_start_pose():
     env = warpquad.make_env("race_circle", num_envs=16, device="cpu", race__start_gate="fixed")
     assert (env.target_gate == 0).all()
     np.testing.assert_allclose(
-        env.sim.qpos[:, :3].numpy(),
+        env.view.qpos[:, :3].numpy(),
         np.tile(env.track.start_position, (16, 1)),
         atol=env.cfg.race.spawn_pos_noise + 1e-6,
     )
@@ -152,7 +151,7 @@ def test_observation_extensions():
     gates = np.array([g.position for g in env.track.gates])
     quats = np.array([g.quat for g in env.track.gates])
     t = env.target_gate.numpy()
-    pos = env.sim.qpos[:, :3].numpy()
+    pos = env.view.qpos[:, :3].numpy()
     np.testing.assert_allclose(obs[:, 13:16], gates[t] - pos, atol=1e-5)
     np.testing.assert_allclose(obs[:, 16:19], gates[(t + 1) % 8] - pos, atol=1e-5)
     np.testing.assert_allclose(obs[:, 19:23], quats[t], atol=1e-6)
@@ -163,13 +162,14 @@ def test_crash_ends_episode_and_counts_gates(race_env):
     env.reset()
     env.episode_stats()
     _place(env, [0.0, 0.0, -0.1])  # below the floor
-    env._gates_passed.fill_(3)
+    env.view.gates_passed.fill_(3)
     _, r, d, ex = env.step(torch.zeros(env.num_envs, 4))
     assert d.all() and not ex["time_outs"].any()
     assert (env.episode_gates == 3).all() and (env.gates_passed == 0).all()
     logged = {k: float(v) for k, v in ex["log"].items()}
-    assert logged["/episode/gates_passed_mean"] == 3.0 and logged["/episode/crash_rate"] == 1.0
-    assert logged["/episode/lap_time_best_s"] == 0.0  # no lap completed
+    assert logged["gates_passed_mean"] == 3.0 and logged["crash_rate"] == 1.0
+    assert logged["lap_time_best_s"] == 0.0  # no lap completed (yet: the log starts at 0)
+    assert logged["Episode_Reward/crash"] == env.cfg.reward.crash
     s = env.episode_stats()
     assert s["crash_rate"] == 1.0 and s["gates_passed_mean"] == 3.0
 
@@ -181,15 +181,15 @@ def test_lap_is_timed_when_the_last_gate_of_a_lap_is_passed(race_env):
     gates = np.array([g.position for g in env.track.gates])
     env.target_gate[:] = 3
     _place(env, gates[3] + np.array([0.0, 0.0, 0.1]))
-    env._potential.fill_(-0.1)
-    env._gates_passed.fill_(env.num_gates - 1)  # this pass completes a lap
-    env._lap_start.zero_()
+    env.view.potential.fill_(-0.1)
+    env.view.gates_passed.fill_(env.num_gates - 1)  # this pass completes a lap
+    env.view.lap_start.zero_()
     env.episode_length_buf = torch.full((env.num_envs,), 99, dtype=torch.int32)
     lo, hi = env.cfg.controller.f_des_g_range
     action = torch.tensor([[2.0 * (1.0 - lo) / (hi - lo) - 1.0, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1)
     _, _, _, ex = env.step(action)
     assert (env.gates_passed == env.num_gates).all()
     # 100 policy steps since the episode (and so the lap) started: 2.0 s.
-    assert float(ex["log"]["/episode/lap_time_best_s"]) == pytest.approx(100 * env.step_dt)
+    assert float(ex["log"]["lap_time_best_s"]) == pytest.approx(100 * env.step_dt)
     s = env.episode_stats()
     assert s["laps_completed"] == env.num_envs and s["lap_time_mean_s"] == pytest.approx(2.0)

@@ -6,7 +6,7 @@ import os
 import sys
 import traceback
 
-from warpquad.config import ConfigError
+from warpquad.errors import WarpquadError
 
 
 def pick_device(requested: str | None) -> str:
@@ -24,10 +24,9 @@ def pick_device(requested: str | None) -> str:
 
 
 def fail(e: BaseException) -> int:
-    """Print one line for expected errors (bad input), a traceback for bugs; return exit code 2 or 1."""
-    from warpquad.training import CheckpointError
-
-    if isinstance(e, (ConfigError, CheckpointError, RuntimeError, ValueError, FileNotFoundError)):
+    """One line on stderr and exit code 2 for the project's own errors (bad input); anything else
+    is a bug and is re-raised with its traceback."""
+    if isinstance(e, WarpquadError):
         print(f"error: {e}", file=sys.stderr)
         if os.environ.get("WARPQUAD_DEBUG"):
             traceback.print_exc()

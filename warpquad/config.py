@@ -22,12 +22,10 @@ from typing import Any, Literal
 
 import yaml
 
+from warpquad.errors import ConfigError
+
 CFG_DIR = Path(str(resources.files("warpquad") / "cfg"))
 ASSET_DIR = Path(str(resources.files("warpquad") / "assets"))
-
-
-class ConfigError(ValueError):
-    """A configuration file or override is malformed; the message names the key."""
 
 
 @dataclass

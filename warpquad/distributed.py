@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import torch
 
+from warpquad.errors import DeviceError
+
 
 @dataclass(frozen=True)
 class DistInfo:
@@ -33,9 +35,9 @@ class DistInfo:
                 int(os.getenv("WORLD_SIZE", "1")), int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
             )
         except ValueError as e:
-            raise RuntimeError(f"bad torchrun environment (WORLD_SIZE/RANK/LOCAL_RANK): {e}") from None
+            raise DeviceError(f"bad torchrun environment (WORLD_SIZE/RANK/LOCAL_RANK): {e}") from None
         if info.world_size < 1 or not 0 <= info.rank < info.world_size or info.local_rank < 0:
-            raise RuntimeError(f"bad torchrun environment: {info}")
+            raise DeviceError(f"bad torchrun environment: {info}")
         return info
 
     @property
@@ -62,12 +64,12 @@ class DistInfo:
         if dev.type == "cpu":
             return "cpu"
         if dev.index is not None and dev.index != self.local_rank:
-            raise RuntimeError(
+            raise DeviceError(
                 f"--device {requested} under torchrun: rank {self.rank} (local rank {self.local_rank}) runs on "
                 f"cuda:{self.local_rank}; pass --device cuda"
             )
         if torch.cuda.is_available() and self.local_rank >= torch.cuda.device_count():
-            raise RuntimeError(
+            raise DeviceError(
                 f"local rank {self.local_rank} but only {torch.cuda.device_count()} GPU(s): "
                 "use --nproc_per_node <= the number of GPUs"
             )

@@ -29,16 +29,21 @@ import mujoco_warp as mjw
 import torch
 import warp as wp
 
+from warpquad.errors import DeviceError
+
 
 def warp_device(device: str) -> str:
     """Warp device name for a torch device string ("cpu", "cuda", "cuda:1")."""
-    dev = torch.device(device)
+    try:
+        dev = torch.device(device)
+    except RuntimeError:
+        raise DeviceError(f"unknown device '{device}' (use cpu or cuda[:N])") from None
     if dev.type == "cpu":
         return "cpu"
     if dev.type != "cuda":
-        raise ValueError(f"unsupported device '{device}' (use cpu or cuda)")
+        raise DeviceError(f"unsupported device '{device}' (use cpu or cuda)")
     if not torch.cuda.is_available() or not wp.is_cuda_available():
-        raise RuntimeError(f"device '{device}' requested but no CUDA GPU is available (use --device cpu)")
+        raise DeviceError(f"device '{device}' requested but no CUDA GPU is available (use --device cpu)")
     return f"cuda:{dev.index or 0}"
 
 

@@ -1,6 +1,6 @@
 """Episode statistics: one enum of accumulated sums, and the metrics every log reads from them.
 
-The task kernels add each finished episode's figures with atomics into a per-step block
+The task kernels add each finished episode's figures (and each lap) with atomics into a per-step block
 (`Stat` indexes it; a sharded CPU env has one block per shard, since shards run in parallel
 threads). At the end of every env step one small kernel (`fold_step`, in the captured graph)
 turns the step's blocks into the values of `extras["log"]` and adds them to the run totals that
@@ -154,6 +154,15 @@ def record_lap(stats: wp.array(dtype=float), lap_time: float):
     wp.atomic_min(stats, Stat.BEST_LAP, lap_time)
 
 
+@wp.func
+def shard_sum(step: wp.array(dtype=float), num_shards: int, k: int) -> float:
+    """Statistic k of the step, summed over the shards' blocks."""
+    total = float(0.0)
+    for s in range(num_shards):
+        total += step[s * STATS_BLOCK + k]
+    return total
+
+
 @wp.kernel
 def fold_step(
     # Model:
@@ -166,38 +175,32 @@ def fold_step(
     # Data out:
     log_out: wp.array(dtype=float),
 ):
-    """After every env step (one thread): the step's metrics into `log_out` (held when no episode
-    ended in the step), the step's sums added to the run totals, the step's blocks cleared."""
-    episodes = float(0.0)
-    for s in range(num_shards):
-        episodes += step_io[s * STATS_BLOCK + Stat.EPISODES]
-    if episodes > 0.0:
-        for i in range(metric_num.shape[0]):
-            num = float(0.0)
-            den = float(0.0)
+    """After every env step (one thread): the step's metrics into `log_out`, the step's sums added
+    to the run totals, the step's blocks cleared. A mean keeps its last value through steps that
+    counted nothing for it (no episode ended, no lap was flown); a sum is the step's own."""
+    for i in range(metric_num.shape[0]):
+        num = shard_sum(step_io, num_shards, metric_num[i])
+        if metric_num[i] == BEST_LAP_INDEX:
             best = float(NO_LAP)
             for s in range(num_shards):
-                num += step_io[s * STATS_BLOCK + metric_num[i]]
                 best = wp.min(best, step_io[s * STATS_BLOCK + BEST_LAP_INDEX])
-                if metric_den[i] >= 0:
-                    den += step_io[s * STATS_BLOCK + metric_den[i]]
-            if metric_num[i] == BEST_LAP_INDEX:
-                log_out[i] = wp.where(best < NO_LAP, best, log_out[i])
-            elif metric_den[i] < 0:
-                log_out[i] = num
-            elif den > 0.0:
-                log_out[i] = num / den
+            log_out[i] = wp.where(best < NO_LAP, best, log_out[i])
+        elif metric_den[i] < 0:
+            log_out[i] = num
+        else:
+            den = shard_sum(step_io, num_shards, metric_den[i])
+            log_out[i] = wp.where(den > 0.0, num / wp.max(den, 1.0e-12), log_out[i])
     for k in range(STATS_BLOCK):
-        total = float(0.0)
-        best = totals_io[BEST_LAP_INDEX]
-        for s in range(num_shards):
-            total += step_io[s * STATS_BLOCK + k]
-            best = wp.min(best, step_io[s * STATS_BLOCK + k])
-            step_io[s * STATS_BLOCK + k] = wp.where(k == BEST_LAP_INDEX, NO_LAP, 0.0)
         if k == BEST_LAP_INDEX:
+            best = float(totals_io[k])
+            for s in range(num_shards):
+                best = wp.min(best, step_io[s * STATS_BLOCK + k])
+                step_io[s * STATS_BLOCK + k] = NO_LAP
             totals_io[k] = best
         else:
-            totals_io[k] = totals_io[k] + total
+            totals_io[k] = totals_io[k] + shard_sum(step_io, num_shards, k)
+            for s in range(num_shards):
+                step_io[s * STATS_BLOCK + k] = 0.0
 
 
 class EpisodeStats:
