@@ -138,7 +138,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=None, help="CPU: world shards/threads (default: the config's)")
     p.add_argument("--json", default=None, help="append results as JSON lines to this file")
     args = p.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     wp.init()
     if args.device == "cpu":
         # As in training (Trainer.rollout_threads): idle torch OpenMP workers spin-wait after each

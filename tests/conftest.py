@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import warp as wp
 
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
 
 
 @pytest.fixture(scope="session")

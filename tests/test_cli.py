@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,12 +38,88 @@ def test_unknown_task():
 
 def test_unknown_config_key():
     proc = _run("train.py", "--task", "hover", "--device", "cpu", "--set", "ppo.learnig_rate=1e-3")
-    _one_error_line(proc, "unknown config key 'ppo.learnig_rate'")
+    _one_error_line(proc, "unknown config key 'ppo.learnig_rate' for task 'hover'")
 
 
-def test_bad_config_value():
-    proc = _run("train.py", "--task", "hover", "--device", "cpu", "--set", "sim.substeps=fast")
-    _one_error_line(proc, "'sim.substeps' must be an integer")
+@pytest.mark.parametrize(
+    ("task", "override", "message"),
+    [
+        ("hover", "sim.substeps=fast", "'sim.substeps' must be an integer"),
+        ("hover", "termination.episode_length_s=0", "'termination.episode_length_s': must be > 0"),
+        ("race_circle", "race.start_gate=middle", "invalid value for 'race.start_gate'"),
+        ("hover", "termination.world_low=[5, 5, 5]", "must be below world_high"),
+        ("hover", "task=drone", "invalid value for 'task'"),
+    ],
+)
+def test_bad_config_values(task, override, message):
+    from warpquad.config import ConfigError, load_task_config
+
+    with pytest.raises(ConfigError, match=message):
+        load_task_config(task, [override])
+
+
+@pytest.mark.parametrize(
+    ("task", "override"),
+    [
+        ("race_circle", "termination.world_high=[1, 1, 1]"),  # the track's box is the world box
+        ("race_circle", "reset.max_tilt_rad=0.1"),  # race spawns are race.spawn_*
+        ("race_circle", "hover.target_index=1"),
+        ("hover", "race.gate_radius=0.3"),
+        ("hover", "reward.gate_bonus=1.0"),
+        ("cartpole", "controller.kp=[1, 1, 1]"),
+        ("cartpole", "vehicle=cf2"),
+        ("cartpole", "reward.alive=1.0"),
+    ],
+)
+def test_keys_a_task_does_not_read_are_errors(task, override):
+    """One schema per task: a key the task would silently ignore is a one-line error naming the task."""
+    from warpquad.config import ConfigError, load_task_config
+
+    key = override.split("=")[0]
+    name = "race" if task.startswith("race") else task
+    # The message names the key, or its section where the task has no such section.
+    section = re.escape(key.split(".")[0])
+    with pytest.raises(ConfigError, match=rf"unknown config key '{section}(\.\w+)?' for task '{name}'") as e:
+        load_task_config(task, [override])
+    assert "\n" not in str(e.value)
+
+
+def test_keys_each_task_reads_are_accepted():
+    from warpquad.config import load_task_config
+
+    race = load_task_config("race_circle", ["reward.gate_bonus=2.0", "race.spawn_pos_noise=0.2"])
+    assert race.reward.gate_bonus == 2.0 and race.race.spawn_pos_noise == 0.2
+    hover = load_task_config("hover", ["termination.world_high=[2, 2, 2]", "reset.max_tilt_rad=0.1"])
+    assert hover.termination.world_high == [2, 2, 2] and hover.reset.max_tilt_rad == 0.1
+    cart = load_task_config("cartpole", ["cartpole.max_pos=2.0"])
+    assert cart.cartpole.max_pos == 2.0
+
+
+def test_only_the_projects_errors_are_one_line(capsys):
+    """Bad input (config, checkpoint, device) is one line; anything else is a bug and keeps its traceback."""
+    from warpquad.cli import fail
+    from warpquad.errors import CheckpointError, ConfigError, DeviceError
+
+    for err in (ConfigError("bad key"), CheckpointError("no file"), DeviceError("no GPU")):
+        assert fail(err) == 2
+        assert capsys.readouterr().err == f"error: {err}\n"
+    for bug in (RuntimeError("CUDA error 700"), ValueError("shape mismatch"), FileNotFoundError("x")):
+        with pytest.raises(type(bug)):
+            fail(bug)
+
+
+def test_a_bug_in_train_keeps_its_traceback():
+    """A failure that is not bad input (here: a Warp error raised while the env is built) prints
+    Python's traceback, not a one-line 'error:'."""
+    proc = _run(
+        "-c",
+        "import sys, train, warpquad.tasks.quad as q; "
+        "q.load_vehicle = lambda name: (_ for _ in ()).throw(RuntimeError('Warp CUDA error 700')); "
+        "sys.exit(train.main(['--task', 'hover', '--device', 'cpu', '--num-envs', '4']))",
+    )
+    assert proc.returncode != 0
+    assert "Traceback" in proc.stderr and "Warp CUDA error 700" in proc.stderr
+    assert not any(line.startswith("error:") for line in proc.stderr.splitlines())
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a GPU")

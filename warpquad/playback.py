@@ -9,9 +9,11 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from warpquad.config import TaskConfig, apply_overrides, from_dict, to_dict
-from warpquad.env import QuadEnv, RaceEnv, WarpEnv
+from warpquad.config import TaskConfig, apply_overrides, to_dict
+from warpquad.env import WarpEnv
 from warpquad.tasks import env_from_config
+from warpquad.tasks.quad import QuadEnv
+from warpquad.tasks.race import RaceEnv
 from warpquad.training import checkpoint_config, load_checkpoint, load_weights, make_runner
 
 
@@ -26,11 +28,13 @@ class LoadedPolicy:
 
 def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[str] | None = None) -> LoadedPolicy:
     """Build the checkpoint's env with `num_envs` envs and its deterministic policy."""
+    from warpquad.config import config_from_dict  # per-task schemas: dispatch on data["task"]
+
     path = Path(path)
     ckpt = load_checkpoint(path)
     cfg = checkpoint_config(path, ckpt)
     data = apply_overrides(to_dict(cfg), [f"num_envs={num_envs}", *(overrides or [])])
-    cfg = from_dict(TaskConfig, data)
+    cfg = config_from_dict(data)
     env = env_from_config(cfg, device)
     runner = make_runner(env, cfg, device)
     load_weights(runner.alg, ckpt, path, env, cfg.task, optimizer=False)
@@ -62,11 +66,9 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
     lap_start = 0
     d0 = False
     if recorder is not None and isinstance(env, QuadEnv):
+        recorder.log_world_box(*env.world_box)
         if race:
-            recorder.log_world_box(env.track.world_low, env.track.world_high)
             recorder.log_track(env.track)
-        else:
-            recorder.log_world_box(env.cfg.termination.world_low, env.cfg.termination.world_high)
     with torch.inference_mode():
         for t in range(steps):
             prev_target = int(env.target_gate[0]) if race else 0
@@ -98,13 +100,13 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
 
 
 def _record(recorder, env: WarpEnv, t: int, action: torch.Tensor, reward: float, done: bool) -> None:
-    qpos = env.sim.qpos[0].cpu().numpy()
+    qpos = env.view.qpos[0].cpu().numpy()
     if isinstance(env, QuadEnv):
         if isinstance(env, RaceEnv):
             recorder.log_target_gate(int(env.target_gate[0]), env.track)
         else:
             recorder.log_target(np.asarray(env.target))
-        speed = float(np.linalg.norm(env.sim.qvel[0, :3].cpu().numpy()))
+        speed = float(np.linalg.norm(env.view.qvel[0, :3].cpu().numpy()))
         recorder.log_step(
             t, qpos[:3], qpos[3:7], action.cpu().numpy(), env.motor_commands[0].cpu().numpy(), reward, speed
         )

@@ -1,0 +1,85 @@
+"""Checkpoints and run directories: atomic saves, one-line load errors, the saved config."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import torch
+import yaml
+
+from warpquad.config import TaskConfig
+from warpquad.errors import CheckpointError
+
+if TYPE_CHECKING:
+    from warpquad.env import WarpEnv
+
+CONFIG_FILE = "config.yaml"
+
+
+def save_atomic(obj: Any, path: Path) -> None:
+    """torch.save to a temporary file, then rename: a crash never leaves a half-written file."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Read a checkpoint, raising CheckpointError with a one-line reason."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # torch raises many types for truncated or foreign files
+        raise CheckpointError(
+            f"could not read checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}"
+        ) from None
+    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
+        raise CheckpointError(f"{path} is not a warpquad checkpoint (no actor_state_dict)")
+    return ckpt
+
+
+def load_weights(alg: Any, ckpt: dict, path: Path, env: WarpEnv, task: str, optimizer: bool) -> None:
+    """Load a checkpoint's actor and critic (and optimizer) into PPO; a shape mismatch is one line."""
+    try:
+        alg.load(ckpt, {"actor": True, "critic": True, "optimizer": optimizer}, strict=True)
+    except RuntimeError as e:
+        raise CheckpointError(
+            f"{path} does not fit task '{task}' (obs {env.num_obs}, actions {env.num_actions}): "
+            f"{str(e).splitlines()[0]}"
+        ) from None
+
+
+def latest_checkpoint(run_dir: Path) -> Path:
+    """The highest-iteration model_<it>.pt of a run directory."""
+    ckpts = sorted(run_dir.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    if not ckpts:
+        raise CheckpointError(f"no checkpoint (model_<it>.pt) in {run_dir}")
+    return ckpts[-1]
+
+
+def _config(data: dict) -> TaskConfig:
+    # Imported here: the per-task schema dispatch lives in warpquad.config.
+    from warpquad.config import config_from_dict
+
+    return config_from_dict(data)
+
+
+def run_config(run_dir: Path) -> TaskConfig:
+    """The resolved config saved with a run."""
+    path = run_dir / CONFIG_FILE
+    if not path.is_file():
+        raise CheckpointError(f"{run_dir} has no {CONFIG_FILE}: not a warpquad run directory")
+    with open(path) as f:
+        return _config(yaml.safe_load(f))
+
+
+def checkpoint_config(path: Path, ckpt: dict) -> TaskConfig:
+    """A checkpoint's resolved config: its run directory's config.yaml, else the copy inside it."""
+    if (path.parent / CONFIG_FILE).is_file():
+        return run_config(path.parent)
+    if "config" in ckpt:
+        return _config(ckpt["config"])
+    raise CheckpointError(f"{path}: no {CONFIG_FILE} beside it and no config inside")
