@@ -152,9 +152,5 @@ def ctbr_controller(
 
 def ctbr_control(p: CtbrParams, data: mjw.Data, action: wp.array, motor_cmd: wp.array) -> None:
     """Launch the controller over the worlds of `data` (a shard's views: action and motor_cmd too)."""
-    wp.launch(
-        ctbr_controller,
-        data.nworld,
-        inputs=[p, data.qpos, data.qvel, action],
-        outputs=[data.xfrc_applied, motor_cmd],
-    )
+    state = [data.qpos, data.qvel, action]
+    wp.launch(ctbr_controller, data.nworld, inputs=[p, *state], outputs=[data.xfrc_applied, motor_cmd])

@@ -10,10 +10,9 @@ all replayed as one Warp graph (on the CPU, one graph per world shard, replayed 
 threads). The returned tensors are copies, so rsl-rl's rollout storage, which keeps the previous
 observation across the next step, is never overwritten.
 
-A task module (`warpquad/tasks/<task>.py`) subclasses `WarpEnv` with its kernels and three
-launch hooks: `_launch_control`, `_launch_post_physics` and `_launch_reset`.
+A task module (`warpquad/tasks/<task>.py`) subclasses `WarpEnv` with its control launch, its
+step and reset kernels, and the arguments they take (`_task_args`).
 """
-
 
 import dataclasses
 from abc import abstractmethod
@@ -25,6 +24,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from warpquad.config import TaskConfig
+from warpquad.math import is_finite_row
 from warpquad.sim import Shard, Simulator, num_cpu_shards
 from warpquad.stats import NUM_TERMS, EpisodeStats, Metric, Stat, Term, record_episode, record_terms
 
@@ -36,6 +36,8 @@ wp.set_module_options({"enable_backward": False})
 class EnvBuffers:
     """The per-env buffers every task kernel reads and writes (views of one shard's rows)."""
 
+    qpos: wp.array2d(dtype=float)  # mujoco-warp's state (a reset rewrites it)
+    qvel: wp.array2d(dtype=float)
     action: wp.array2d(dtype=float)
     obs: wp.array2d(dtype=float)
     reward: wp.array(dtype=float)
@@ -58,6 +60,12 @@ def rng_init(
     """Seed each env's RNG from (seed, env index): envs differ, and a seed repeats a run."""
     worldid = wp.tid()
     rng_out[worldid] = wp.rand_init(seed, worldid)
+
+
+@wp.func
+def state_is_finite(worldid: int, env: EnvBuffers) -> bool:
+    """The env's state and action are all finite (a non-finite one ends the episode and is reset)."""
+    return is_finite_row(env.qpos, worldid) and is_finite_row(env.qvel, worldid) and is_finite_row(env.action, worldid)
 
 
 @wp.func
@@ -186,13 +194,23 @@ class WarpEnv(VecEnv):
     def _launch_control(self, s: Shard) -> None:
         """Launch the action -> actuation kernel (once per physics substep)."""
 
-    @abstractmethod
-    def _launch_post_physics(self, s: Shard) -> None:
-        """Launch the task's step kernel: reward, termination, masked reset, observation."""
+    # The task's two kernels take the same arguments: `step_kernel` runs after the substeps
+    # (reward, termination, masked reset, observation); `reset_kernel` starts a new episode in
+    # every env and observes it (`reset()`).
+    step_kernel: wp.Kernel
+    reset_kernel: wp.Kernel
 
     @abstractmethod
+    def _task_args(self, s: Shard) -> tuple[list, list]:
+        """The task kernels' (inputs, outputs) for shard `s`: parameter structs, then buffers."""
+
+    def _launch_post_physics(self, s: Shard) -> None:
+        inputs, outputs = self._task_args(s)
+        wp.launch(self.step_kernel, s.n, inputs=inputs, outputs=outputs)
+
     def _launch_reset(self, s: Shard) -> None:
-        """Launch the task's reset kernel: a new episode for every env, and its observation."""
+        inputs, outputs = self._task_args(s)
+        wp.launch(self.reset_kernel, s.n, inputs=inputs, outputs=outputs)
 
     def _make_view(self, **task: torch.Tensor) -> EnvView:
         """The env's `view`; tasks add their own buffers as keyword arguments."""
@@ -213,6 +231,8 @@ class WarpEnv(VecEnv):
     def env_buffers(self, s: Shard) -> EnvBuffers:
         """The shared per-env buffers of shard `s`, as the task kernels take them."""
         b = EnvBuffers()
+        b.qpos = s.data.qpos
+        b.qvel = s.data.qvel
         b.action = s.view(self._action)
         b.obs = s.view(self._obs)
         b.reward = s.view(self._reward)

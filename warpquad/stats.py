@@ -8,7 +8,6 @@ turns the step's blocks into the values of `extras["log"]` and adds them to the 
 `Stat`, `Term` and each task's `METRICS`, so nothing is listed twice.
 """
 
-
 import enum
 import math
 from dataclasses import dataclass
@@ -237,12 +236,8 @@ class EpisodeStats:
 
     def launch_fold(self) -> None:
         """Fold the step's blocks into the log values and the totals (one thread; in the graph)."""
-        wp.launch(
-            fold_step,
-            1,
-            inputs=[self.num_shards, self._num, self._den],
-            outputs=[self.step, self.totals, self.log],
-        )
+        metrics = [self.num_shards, self._num, self._den]
+        wp.launch(fold_step, 1, inputs=metrics, outputs=[self.step, self.totals, self.log])
 
     def log_dict(self) -> dict:
         """The step's `extras["log"]`: fresh tensors, so a logger that keeps them per step

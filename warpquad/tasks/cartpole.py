@@ -7,8 +7,7 @@ The episode ends when the pole tilts past `cartpole.max_angle_rad`, the cart lea
 import warp as wp
 
 from warpquad.config import ASSET_DIR, CartpoleTaskConfig
-from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step
-from warpquad.math import is_finite_row
+from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step, state_is_finite
 from warpquad.sim import Shard
 from warpquad.stats import EPISODE_METRICS, Term, reward_metrics
 
@@ -44,67 +43,58 @@ def cartpole_force(
 
 
 @wp.func
-def cartpole_spawn(
-    worldid: int, c: CartpoleParams, qpos_out: wp.array2d(dtype=float), qvel_out: wp.array2d(dtype=float), env: EnvBuffers
-):
+def cartpole_spawn(worldid: int, c: CartpoleParams, env: EnvBuffers):
+    """Cart and pole near upright and at rest."""
     state = env.rng[worldid]
     for i in range(2):
-        qpos_out[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
-        qvel_out[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
+        env.qpos[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
+        env.qvel[worldid, i] = wp.randf(state, -c.reset_noise, c.reset_noise)
     env.rng[worldid] = state
     begin_episode(worldid, env)
 
 
 @wp.func
-def cartpole_observation(
-    worldid: int, qpos_in: wp.array2d(dtype=float), qvel_in: wp.array2d(dtype=float), env: EnvBuffers
-):
+def cartpole_observation(worldid: int, env: EnvBuffers):
     """Cart position, pole angle, and their velocities."""
-    env.obs[worldid, 0] = qpos_in[worldid, 0]
-    env.obs[worldid, 1] = qpos_in[worldid, 1]
-    env.obs[worldid, 2] = qvel_in[worldid, 0]
-    env.obs[worldid, 3] = qvel_in[worldid, 1]
+    env.obs[worldid, 0] = env.qpos[worldid, 0]
+    env.obs[worldid, 1] = env.qpos[worldid, 1]
+    env.obs[worldid, 2] = env.qvel[worldid, 0]
+    env.obs[worldid, 3] = env.qvel[worldid, 1]
 
 
 @wp.kernel
 def cartpole_step(
     # Model:
     c: CartpoleParams,
-    # Data in and out (a reset rewrites the state):
-    qpos_io: wp.array2d(dtype=float),
-    qvel_io: wp.array2d(dtype=float),
-    # Env buffers (in and out):
+    # Env buffers (in and out; a reset rewrites the state):
     env: EnvBuffers,
 ):
     """After the physics substeps: reward, termination, the reset of a finished env, the observation."""
     worldid = wp.tid()
-    finite = is_finite_row(qpos_io, worldid) and is_finite_row(qvel_io, worldid) and is_finite_row(env.action, worldid)
+    finite = state_is_finite(worldid, env)
     steps = env.episode_length[worldid] + 1
     fell = not finite
     if finite:
-        fell = wp.abs(qpos_io[worldid, 1]) > c.max_angle or wp.abs(qpos_io[worldid, 0]) > c.max_pos
+        fell = wp.abs(env.qpos[worldid, 1]) > c.max_angle or wp.abs(env.qpos[worldid, 0]) > c.max_pos
     time_out = (not fell) and steps >= c.max_episode_steps
     reward = wp.where(fell, 0.0, 1.0)
     env.term_sum[worldid, Term.ALIVE] = env.term_sum[worldid, Term.ALIVE] + reward
     if close_step(worldid, reward, steps, fell, time_out, fell, not finite, 0.0, 0.0, env):
-        cartpole_spawn(worldid, c, qpos_io, qvel_io, env)
-    cartpole_observation(worldid, qpos_io, qvel_io, env)
+        cartpole_spawn(worldid, c, env)
+    cartpole_observation(worldid, env)
 
 
 @wp.kernel
 def cartpole_reset(
     # Model:
     c: CartpoleParams,
-    # Data out:
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     # Env buffers (out):
     env: EnvBuffers,
 ):
     """A new episode in every env, and its observation (`env.reset()`)."""
     worldid = wp.tid()
-    cartpole_spawn(worldid, c, qpos_out, qvel_out, env)
-    cartpole_observation(worldid, qpos_out, qvel_out, env)
+    cartpole_spawn(worldid, c, env)
+    cartpole_observation(worldid, env)
 
 
 class CartpoleEnv(WarpEnv):
@@ -114,6 +104,8 @@ class CartpoleEnv(WarpEnv):
     num_obs = 4
     num_actions = 1
     terms = (Term.ALIVE,)
+    step_kernel = cartpole_step
+    reset_kernel = cartpole_reset
     metrics = EPISODE_METRICS + reward_metrics(terms)
 
     def _mjcf(self):
@@ -131,18 +123,5 @@ class CartpoleEnv(WarpEnv):
     def _launch_control(self, s: Shard) -> None:
         wp.launch(cartpole_force, s.n, inputs=[CTRL_SCALE, s.view(self._action)], outputs=[s.data.ctrl])
 
-    def _launch_post_physics(self, s: Shard) -> None:
-        wp.launch(
-            cartpole_step,
-            s.n,
-            inputs=[self.cartpole_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s)],
-        )
-
-    def _launch_reset(self, s: Shard) -> None:
-        wp.launch(
-            cartpole_reset,
-            s.n,
-            inputs=[self.cartpole_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s)],
-        )
+    def _task_args(self, s: Shard) -> tuple[list, list]:
+        return [self.cartpole_params()], [self.env_buffers(s)]

@@ -9,7 +9,7 @@ import numpy as np
 import warp as wp
 
 from warpquad.config import HoverTaskConfig
-from warpquad.env import EnvBuffers
+from warpquad.env import EnvBuffers, state_is_finite
 from warpquad.math import quat_from_euler_wxyz
 from warpquad.sim import Shard
 from warpquad.tasks.quad import (
@@ -21,7 +21,6 @@ from warpquad.tasks.quad import (
     crash_or_alive,
     shaping_reward,
     spawn_tail,
-    state_is_finite,
     state_observation,
     world_in_box,
 )
@@ -48,20 +47,18 @@ def hover_reward(
     worldid: int,
     p: QuadParams,
     h: HoverParams,
-    qpos_in: wp.array2d(dtype=float),
-    qvel_in: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
 ) -> bool:
     """Reward, termination and episode bookkeeping of one env; returns whether its episode ended."""
-    finite = state_is_finite(worldid, qpos_in, qvel_in, env)
+    finite = state_is_finite(worldid, env)
     steps = env.episode_length[worldid] + 1
     reward = float(0.0)
     dist = float(0.0)
     crashed = not finite
     if finite:
-        pos = body_position(qpos_in, worldid)
-        reward = shaping_reward(worldid, p, pos, h.target, qpos_in, env, qb)
+        pos = body_position(worldid, env)
+        reward = shaping_reward(worldid, p, pos, h.target, env, qb)
         dist = wp.length(pos - h.target)
         crashed = not world_in_box(pos, p)
     time_out = (not crashed) and steps >= p.max_episode_steps
@@ -73,8 +70,6 @@ def hover_reward(
 def hover_spawn(
     worldid: int,
     h: HoverParams,
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
 ):
@@ -89,7 +84,7 @@ def hover_spawn(
     pitch = wp.randf(state, -h.max_tilt, h.max_tilt)
     yaw = wp.randf(state, -h.max_yaw, h.max_yaw)
     quat = quat_from_euler_wxyz(roll, pitch, yaw)
-    spawn_tail(worldid, pos, quat, h.max_lin_vel, h.max_ang_vel, h.target, state, qpos_out, qvel_out, env, qb)
+    spawn_tail(worldid, pos, quat, h.max_lin_vel, h.max_ang_vel, h.target, state, env, qb)
 
 
 @wp.kernel
@@ -97,36 +92,31 @@ def hover_step(
     # Model:
     p: QuadParams,
     h: HoverParams,
-    # Data in and out (a reset rewrites the state):
-    qpos_io: wp.array2d(dtype=float),
-    qvel_io: wp.array2d(dtype=float),
-    # Env buffers (in and out):
+    # Env buffers (in and out; a reset rewrites the state):
     env: EnvBuffers,
     qb: QuadBuffers,
 ):
     """After the physics substeps, in one launch: reward and termination, the reset of an env
     whose episode ended, and the observation of the (possibly new) state."""
     worldid = wp.tid()
-    if hover_reward(worldid, p, h, qpos_io, qvel_io, env, qb):
-        hover_spawn(worldid, h, qpos_io, qvel_io, env, qb)
-    state_observation(worldid, qpos_io, qvel_io, env)
+    if hover_reward(worldid, p, h, env, qb):
+        hover_spawn(worldid, h, env, qb)
+    state_observation(worldid, env)
 
 
 @wp.kernel
 def hover_reset(
     # Model:
+    p: QuadParams,
     h: HoverParams,
-    # Data out:
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     # Env buffers (out):
     env: EnvBuffers,
     qb: QuadBuffers,
 ):
     """A new episode in every env, and its observation (`env.reset()`)."""
     worldid = wp.tid()
-    hover_spawn(worldid, h, qpos_out, qvel_out, env, qb)
-    state_observation(worldid, qpos_out, qvel_out, env)
+    hover_spawn(worldid, h, env, qb)
+    state_observation(worldid, env)
 
 
 class HoverEnv(QuadEnv):
@@ -134,6 +124,8 @@ class HoverEnv(QuadEnv):
 
     cfg: HoverTaskConfig
     num_obs = 13
+    step_kernel = hover_step
+    reset_kernel = hover_reset
 
     @property
     def target(self) -> np.ndarray:
@@ -156,18 +148,5 @@ class HoverEnv(QuadEnv):
         h.max_ang_vel = rc.max_ang_vel
         return h
 
-    def _launch_post_physics(self, s: Shard) -> None:
-        wp.launch(
-            hover_step,
-            s.n,
-            inputs=[self.quad_params(*self.world_box), self.hover_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s), self.quad_buffers(s)],
-        )
-
-    def _launch_reset(self, s: Shard) -> None:
-        wp.launch(
-            hover_reset,
-            s.n,
-            inputs=[self.hover_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s), self.quad_buffers(s)],
-        )
+    def _task_args(self, s: Shard) -> tuple[list, list]:
+        return [self.quad_params(*self.world_box), self.hover_params()], [self.env_buffers(s), self.quad_buffers(s)]

@@ -16,7 +16,7 @@ import warp as wp
 from warpquad.config import QuadTaskConfig
 from warpquad.control import ctbr_control, ctbr_params
 from warpquad.env import EnvBuffers, EnvView, WarpEnv, begin_episode, close_step
-from warpquad.math import in_box, is_finite_row, potential
+from warpquad.math import in_box, potential
 from warpquad.sim import Shard
 from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, Term, reward_metrics
 from warpquad.vehicle import load_vehicle
@@ -56,15 +56,8 @@ def pay(env: EnvBuffers, worldid: int, term: int, value: float) -> float:
 
 
 @wp.func
-def body_position(qpos: wp.array2d(dtype=float), worldid: int) -> wp.vec3:
-    return wp.vec3(qpos[worldid, 0], qpos[worldid, 1], qpos[worldid, 2])
-
-
-@wp.func
-def state_is_finite(
-    worldid: int, qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), env: EnvBuffers
-) -> bool:
-    return is_finite_row(qpos, worldid) and is_finite_row(qvel, worldid) and is_finite_row(env.action, worldid)
+def body_position(worldid: int, env: EnvBuffers) -> wp.vec3:
+    return wp.vec3(env.qpos[worldid, 0], env.qpos[worldid, 1], env.qpos[worldid, 2])
 
 
 @wp.func
@@ -73,7 +66,6 @@ def shaping_reward(
     p: QuadParams,
     pos: wp.vec3,
     target: wp.vec3,
-    qpos: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
 ) -> float:
@@ -81,7 +73,7 @@ def shaping_reward(
     phi = potential(pos, target)
     progress = phi - qb.potential[worldid]
     qb.potential[worldid] = phi
-    q_xyz = wp.vec3(qpos[worldid, 4], qpos[worldid, 5], qpos[worldid, 6])
+    q_xyz = wp.vec3(env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6])
     return pay(env, worldid, Term.PROGRESS, p.w_progress * progress) + pay(
         env, worldid, Term.ORIENTATION, p.w_orientation * wp.length(q_xyz)
     )
@@ -124,8 +116,6 @@ def spawn_tail(
     max_ang_vel: float,
     target: wp.vec3,
     rng_state: wp.uint32,
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
 ):
@@ -133,11 +123,11 @@ def spawn_tail(
     the potential on the new target and zeroed episode counters."""
     state = rng_state
     for i in range(3):
-        qpos_out[worldid, i] = pos[i]
-        qvel_out[worldid, i] = wp.randf(state, -max_lin_vel, max_lin_vel)
-        qvel_out[worldid, 3 + i] = wp.randf(state, -max_ang_vel, max_ang_vel)
+        env.qpos[worldid, i] = pos[i]
+        env.qvel[worldid, i] = wp.randf(state, -max_lin_vel, max_lin_vel)
+        env.qvel[worldid, 3 + i] = wp.randf(state, -max_ang_vel, max_ang_vel)
     for i in range(4):
-        qpos_out[worldid, 3 + i] = quat[i]
+        env.qpos[worldid, 3 + i] = quat[i]
     env.rng[worldid] = state
     begin_episode(worldid, env)
     qb.potential[worldid] = potential(pos, target)
@@ -145,12 +135,12 @@ def spawn_tail(
 
 
 @wp.func
-def state_observation(worldid: int, qpos: wp.array2d(dtype=float), qvel: wp.array2d(dtype=float), env: EnvBuffers):
+def state_observation(worldid: int, env: EnvBuffers):
     """The recipe's 13-d state: position, quaternion w,x,y,z, world linear velocity, body rates."""
     for i in range(7):
-        env.obs[worldid, i] = qpos[worldid, i]
+        env.obs[worldid, i] = env.qpos[worldid, i]
     for i in range(6):
-        env.obs[worldid, 7 + i] = qvel[worldid, i]
+        env.obs[worldid, 7 + i] = env.qvel[worldid, i]
 
 
 @wp.func

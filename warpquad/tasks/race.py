@@ -14,7 +14,7 @@ import torch
 import warp as wp
 
 from warpquad.config import RaceTaskConfig
-from warpquad.env import EnvBuffers
+from warpquad.env import EnvBuffers, state_is_finite
 from warpquad.math import potential, quat_from_euler_wxyz
 from warpquad.sim import Shard
 from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, GATE_METRICS, Stat, Term, record_lap, reward_metrics
@@ -30,7 +30,6 @@ from warpquad.tasks.quad import (
     pay,
     shaping_reward,
     spawn_tail,
-    state_is_finite,
     state_observation,
     world_in_box,
 )
@@ -80,15 +79,13 @@ def race_reward(
     worldid: int,
     p: QuadParams,
     r: RaceParams,
-    qpos_in: wp.array2d(dtype=float),
-    qvel_in: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
     rb: RaceBuffers,
 ) -> bool:
     """Reward, gate passing, termination and episode bookkeeping of one env; returns whether it ended."""
     num_gates = r.gate_pos.shape[0]
-    finite = state_is_finite(worldid, qpos_in, qvel_in, env)
+    finite = state_is_finite(worldid, env)
     steps = env.episode_length[worldid] + 1
     passed = rb.gates_passed[worldid]
 
@@ -97,9 +94,9 @@ def race_reward(
     crashed = not finite
     finished = False
     if finite:
-        pos = body_position(qpos_in, worldid)
+        pos = body_position(worldid, env)
         target = rb.target_gate[worldid]
-        reward = shaping_reward(worldid, p, pos, r.gate_pos[target], qpos_in, env, qb)
+        reward = shaping_reward(worldid, p, pos, r.gate_pos[target], env, qb)
         dist = wp.length(pos - r.gate_pos[target])
         crashed = not world_in_box(pos, p)
         if not crashed and dist < r.gate_radius:
@@ -131,8 +128,6 @@ def race_reward(
 def race_spawn(
     worldid: int,
     r: RaceParams,
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     env: EnvBuffers,
     qb: QuadBuffers,
     rb: RaceBuffers,
@@ -161,25 +156,21 @@ def race_spawn(
     rb.target_gate[worldid] = target
     rb.gates_passed[worldid] = 0
     rb.lap_start[worldid] = 0
-    spawn_tail(
-        worldid, pos, quat, r.max_lin_vel, r.max_ang_vel, r.gate_pos[target], state, qpos_out, qvel_out, env, qb
-    )
+    spawn_tail(worldid, pos, quat, r.max_lin_vel, r.max_ang_vel, r.gate_pos[target], state, env, qb)
 
 
 @wp.func
 def race_observation(
     worldid: int,
     r: RaceParams,
-    qpos_in: wp.array2d(dtype=float),
-    qvel_in: wp.array2d(dtype=float),
     env: EnvBuffers,
     rb: RaceBuffers,
 ):
     """13-d state + target gate position (16-d, the recipe's); optional extensions after it:
     gate relative to the drone instead of absolute, the gate after the target, the target's
     orientation quaternion (w,x,y,z)."""
-    state_observation(worldid, qpos_in, qvel_in, env)
-    pos = body_position(qpos_in, worldid)
+    state_observation(worldid, env)
+    pos = body_position(worldid, env)
     target = rb.target_gate[worldid]
     g = r.gate_pos[target]
     offset = wp.vec3(0.0)
@@ -204,10 +195,7 @@ def race_step(
     # Model:
     p: QuadParams,
     r: RaceParams,
-    # Data in and out (a reset rewrites the state):
-    qpos_io: wp.array2d(dtype=float),
-    qvel_io: wp.array2d(dtype=float),
-    # Env buffers (in and out):
+    # Env buffers (in and out; a reset rewrites the state):
     env: EnvBuffers,
     qb: QuadBuffers,
     rb: RaceBuffers,
@@ -215,18 +203,16 @@ def race_step(
     """After the physics substeps, in one launch: reward, gates and termination, the reset of an
     env whose episode ended, and the observation of the (possibly new) state and target."""
     worldid = wp.tid()
-    if race_reward(worldid, p, r, qpos_io, qvel_io, env, qb, rb):
-        race_spawn(worldid, r, qpos_io, qvel_io, env, qb, rb)
-    race_observation(worldid, r, qpos_io, qvel_io, env, rb)
+    if race_reward(worldid, p, r, env, qb, rb):
+        race_spawn(worldid, r, env, qb, rb)
+    race_observation(worldid, r, env, rb)
 
 
 @wp.kernel
 def race_reset(
     # Model:
+    p: QuadParams,
     r: RaceParams,
-    # Data out:
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
     # Env buffers (out):
     env: EnvBuffers,
     qb: QuadBuffers,
@@ -234,8 +220,8 @@ def race_reset(
 ):
     """A new episode in every env, and its observation (`env.reset()`)."""
     worldid = wp.tid()
-    race_spawn(worldid, r, qpos_out, qvel_out, env, qb, rb)
-    race_observation(worldid, r, qpos_out, qvel_out, env, rb)
+    race_spawn(worldid, r, env, qb, rb)
+    race_observation(worldid, r, env, rb)
 
 
 @dataclass
@@ -254,6 +240,8 @@ class RaceEnv(QuadEnv):
     cfg: RaceTaskConfig
     view: RaceView
     view_cls = RaceView
+    step_kernel = race_step
+    reset_kernel = race_reset
     terms = RACE_TERMS
     metrics = EPISODE_METRICS + DISTANCE_METRICS + GATE_METRICS + reward_metrics(RACE_TERMS)
 
@@ -339,18 +327,6 @@ class RaceEnv(QuadEnv):
         b.episode_gates = s.view(self._episode_gates)
         return b
 
-    def _launch_post_physics(self, s: Shard) -> None:
-        wp.launch(
-            race_step,
-            s.n,
-            inputs=[self.quad_params(*self.world_box), self.race_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s), self.quad_buffers(s), self.race_buffers(s)],
-        )
-
-    def _launch_reset(self, s: Shard) -> None:
-        wp.launch(
-            race_reset,
-            s.n,
-            inputs=[self.race_params()],
-            outputs=[s.data.qpos, s.data.qvel, self.env_buffers(s), self.quad_buffers(s), self.race_buffers(s)],
-        )
+    def _task_args(self, s: Shard) -> tuple[list, list]:
+        params = [self.quad_params(*self.world_box), self.race_params()]
+        return params, [self.env_buffers(s), self.quad_buffers(s), self.race_buffers(s)]
