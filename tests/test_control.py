@@ -8,7 +8,6 @@ import torch
 import warp as wp
 
 import warpquad
-
 from tests.reference import ctbr, random_unit_quats
 from warpquad.config import ControllerConfig
 

@@ -70,8 +70,6 @@ class ControllerConfig:
         _require(len(rl) == 3 and min(rl) > 0, "controller.rate_limit_rad_s", "needs 3 positive limits")
 
 
-
-
 @dataclass
 class TerminationConfig:
     """When an episode ends by time."""
@@ -294,8 +292,6 @@ class RunnerConfig:
     much evidence as a large one (4,096 envs end ~250 episodes per iteration)."""
     stop_at_goal: bool = False
     """Stop training at the first iteration that meets every goal condition."""
-
-
 
 
 # ----------------------------------------------------------------------------------------------
