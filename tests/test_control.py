@@ -106,4 +106,5 @@ def test_hover_thrust_holds_altitude(one_substep_env):
         assert not done.any()
     drift = (env.view.qpos[:, :3] - start).norm(dim=1).max().item()
     assert drift < 0.01, drift
-    np.testing.assert_allclose(env.motor_commands[0].numpy(), env.vehicle.hover_motor_cmd, rtol=1e-4)
+    v = env.vehicle
+    np.testing.assert_allclose(env.motor_commands[0].numpy(), v.mass * v.gravity / (4 * v.max_thrust), rtol=1e-4)

@@ -31,7 +31,8 @@ def test_trajectories_match_mujoco_c(cf2):
     for t in range(steps):
         if t % hold == 0:
             # Around hover, with enough spread to tumble the body within the second.
-            cmd = np.clip(cf2.hover_motor_cmd + rng.normal(0, 0.08, (n, 4)), 0, 1)
+            hover = cf2.mass * cf2.gravity / (4 * cf2.max_thrust)
+            cmd = np.clip(hover + rng.normal(0, 0.08, (n, 4)), 0, 1)
         qpos_w = sim.qpos.numpy().astype(np.float64)
         for i, d in enumerate(datas):
             d.xfrc_applied[cf2.body_id] = wrench_from_motors(cf2, d.qpos, cmd[i])

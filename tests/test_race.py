@@ -10,7 +10,7 @@ import torch
 
 import warpquad
 from warpquad.config import ConfigError
-from warpquad.tracks import circle_track, load_track
+from warpquad.tracks import load_track
 
 LEVEL = [1.0, 0.0, 0.0, 0.0]
 
@@ -27,8 +27,6 @@ def test_circle_track_matches_recipe():
         w, x, y, z = g.quat
         x_axis = [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)]
         np.testing.assert_allclose(x_axis, [-math.sin(th), math.cos(th), 0.0], atol=1e-5)
-    gen = circle_track()
-    np.testing.assert_allclose([g.position for g in gen.gates], [g.position for g in t.gates], atol=1e-5)
 
 
 def test_split_s_track():

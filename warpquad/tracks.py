@@ -106,31 +106,3 @@ def load_track(name_or_path: str) -> Track:
     track.start_quat = normalized(track.start_quat)
     track.name = track.name or p.stem
     return track
-
-
-def yaw_quat(yaw: float) -> list[float]:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-
-
-def circle_track(n: int = 8, radius: float = 3.0, z0: float = 1.5, dz: float = 0.5) -> Track:
-    """The recipe's circle: gate k at angle k*360/n deg, z = z0 + dz sin(2 theta), facing the tangent (CCW)."""
-    gates = []
-    for k in range(n):
-        th = 2 * math.pi * k / n
-        gates.append(
-            Gate(
-                position=[radius * math.cos(th), radius * math.sin(th), z0 + dz * math.sin(2 * th)],
-                quat=yaw_quat(th + math.pi / 2),
-                size=[1.0, 1.0],
-            )
-        )
-    r = radius + 1.0
-    return Track(
-        gates=gates,
-        start_position=[radius, -1.0, 0.2],
-        start_quat=yaw_quat(math.pi / 2),
-        world_low=[-r - 1.0, -r - 1.0, 0.0],
-        world_high=[r + 1.0, r + 1.0, 3.5],
-        loop=True,
-        name="circle",
-    )

@@ -37,11 +37,6 @@ class Vehicle:
         """Motor offset along body x and y for the X layout (m)."""
         return self.arm_length / math.sqrt(2.0)
 
-    @property
-    def hover_motor_cmd(self) -> float:
-        """Normalized motor command that holds altitude."""
-        return self.mass * self.gravity / (4.0 * self.max_thrust)
-
 
 def load_vehicle(name: str) -> Vehicle:
     """Load warpquad/assets/<name>.xml and <name>.yaml and check that they agree."""
