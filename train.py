@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     try:
-        from warpquad.config import TaskConfig, apply_overrides, from_dict, load_task_config, to_dict
+        from warpquad.config import apply_overrides, config_from_dict, load_task_config, to_dict
         from warpquad.training import Trainer, checkpoint_config, latest_checkpoint, load_checkpoint, new_run_dir
 
         device = pick_device(args.device)
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = resume if resume.is_dir() else resume.parent
             resume = latest_checkpoint(run_dir) if resume.is_dir() else resume
             saved = checkpoint_config(resume, load_checkpoint(resume))
-            cfg = from_dict(TaskConfig, apply_overrides(to_dict(saved), overrides))
+            cfg = config_from_dict(apply_overrides(to_dict(saved), overrides))
         else:
             cfg = load_task_config(args.task, overrides, device=device)
             run_dir = new_run_dir(args.log_dir, Path(args.task).stem)

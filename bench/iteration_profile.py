@@ -1,10 +1,12 @@
 """Where the time of one PPO iteration goes: env stepping, policy inference, returns, update.
 
-Runs the trainer's own loop (`warpquad.training.Trainer`) for a few iterations and times each
-phase separately. On CUDA every phase boundary synchronizes the device so that time is charged
-to the phase that queued the work (the synchronizations themselves cost a little, so the sum
-is slightly above a free-running iteration of the trainer, which is printed too). Medians over
-iterations, the first (warm-up) iterations dropped.
+Runs the trainer's own phases (`Trainer.collect()` and `Trainer.update()` of
+`warpquad.training`) for a few iterations and times the pieces of each: `collect(mark=...)`
+reports the end of every act / env.step / process_env_step and of the returns. On CUDA every
+phase boundary synchronizes the device so that time is charged to the phase that queued the
+work (the synchronizations themselves cost a little, so the sum is slightly above a
+free-running iteration of the trainer, which is printed too). Medians over iterations, the
+first (warm-up) iterations dropped.
 
     python bench/iteration_profile.py --task hover --device cpu
     python bench/iteration_profile.py --task race_circle --device cuda --set num_envs=16384
@@ -17,6 +19,7 @@ import json
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -26,43 +29,45 @@ from warpquad.config import load_task_config
 from warpquad.training import Trainer
 
 
+class PhaseClock:
+    """`Trainer.collect(mark=clock)`: charges the time since the previous mark to the phase named."""
+
+    def __init__(self, sync: Callable[[], None]) -> None:
+        self.sync = sync
+        self.totals: dict[str, float] = {}
+        self.t = 0.0
+
+    def start(self) -> None:
+        self.sync()
+        self.totals = {}
+        self.t = time.perf_counter()
+
+    def __call__(self, phase: str) -> None:
+        self.sync()
+        now = time.perf_counter()
+        self.totals[phase] = self.totals.get(phase, 0.0) + now - self.t
+        self.t = now
+
+
 def profile(task: str, device: str, overrides: list[str], iters: int, warmup: int) -> dict:
     cfg = load_task_config(task, overrides, device=device)
     with tempfile.TemporaryDirectory() as tmp:
         tr = Trainer(cfg, device, Path(tmp), quiet=True)
-        env, alg = tr.env, tr.alg
-        sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else (lambda: None)
-        obs = env.get_observations()
-        alg.train_mode()
+        sync = torch.cuda.synchronize if torch.device(tr.device).type == "cuda" else (lambda: None)
+        clock = PhaseClock(sync)
         rows = []
         for it in range(warmup + iters):
-            t_env = t_pol = 0.0
-            sync()
-            t0 = time.perf_counter()
-            with torch.inference_mode(), tr.rollout_threads():
-                for _ in range(cfg.runner.num_steps_per_env):
-                    a = time.perf_counter()
-                    actions = alg.act(obs)
-                    sync()
-                    b = time.perf_counter()
-                    obs, rew, dones, extras = env.step(actions)
-                    sync()
-                    c = time.perf_counter()
-                    alg.process_env_step(obs, rew, dones, extras)
-                    sync()
-                    t_pol += (b - a) + (time.perf_counter() - c)
-                    t_env += c - b
-                r0 = time.perf_counter()
-                alg.compute_returns(obs)
-                sync()
+            clock.start()
+            t0 = clock.t
+            tr.collect(mark=clock)
             u0 = time.perf_counter()
-            alg.update()
+            tr.update()
             sync()
             u1 = time.perf_counter()
-            env.episode_stats(clear=True)
+            tr.env.episode_stats(clear=True)  # the trainer's one host sync per iteration
             t_it = time.perf_counter() - t0
             if it >= warmup:
-                rows.append({"env": t_env, "policy": t_pol, "returns": u0 - r0, "update": u1 - u0, "iteration": t_it})
+                rows.append({**clock.totals, "update": u1 - u0, "iteration": t_it})
         # Free-running iterations (no per-phase syncs) of the trainer itself, for comparison.
         tr.learn(num_iterations=warmup + iters)
         free = statistics.median(h["collect_s"] + h["learn_s"] for h in tr.history[warmup:])
@@ -91,7 +96,7 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=2)
     p.add_argument("--json", default=None, help="append the result as a JSON line to this file")
     args = p.parse_args()
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     r = profile(args.task, args.device, args.overrides, args.iters, args.warmup)
     m = r["median_s"]
     name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu, {torch.get_num_threads()} threads"

@@ -52,7 +52,7 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
     )
     import warp as wp
 
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     from warpquad.config import load_task_config
     from warpquad.training import Trainer
 
@@ -66,6 +66,7 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
     torch.distributed.destroy_process_group()
 
 
+@pytest.mark.slow
 def test_two_cpu_ranks_share_weights_and_differ_in_envs(tmp_path):
     world, port = 2, _free_port()
     ctx = mp.get_context("spawn")
@@ -88,6 +89,7 @@ def test_two_cpu_ranks_share_weights_and_differ_in_envs(tmp_path):
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["world_size"] == 2
 
 
+@pytest.mark.slow
 def test_torchrun_launch_prints_once(tmp_path):
     """`torchrun --nproc_per_node=2 train.py --device cpu`: one run directory, one progress line per iteration."""
     cmd = [

@@ -25,6 +25,7 @@ def hover_checkpoint(tmp_path_factory) -> Path:
     return run / "model_0.pt"
 
 
+@pytest.mark.slow
 def test_play_writes_metrics_recording_and_exports(hover_checkpoint, tmp_path):
     rrd, js = tmp_path / "hover.rrd", tmp_path / "m.json"
     proc = subprocess.run(

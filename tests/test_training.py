@@ -9,8 +9,13 @@ import torch
 
 from warpquad.config import load_task_config
 from warpquad.training import CheckpointError, Trainer, latest_checkpoint, load_checkpoint
+from warpquad.training.loop import EPISODE_COUNTERS
+from warpquad.training.report import log_scalars, progress_line
+
+TINY = ["num_envs=16", "runner.num_steps_per_env=8"]
 
 
+@pytest.mark.slow
 def test_cartpole_learns_to_balance(tmp_path):
     """The recipe's stage 1: mean episode length >= 950 (of 1,000) within ~1M env steps."""
     cfg = load_task_config("cartpole", ["runner.max_iterations=16", "runner.stop_at_goal=true"])
@@ -28,6 +33,7 @@ def test_cartpole_learns_to_balance(tmp_path):
     assert saved["env_steps"] == summary["env_steps"] > 0
 
 
+@pytest.mark.slow
 def test_hover_crash_rate_falls(tmp_path):
     """Stage 2: crash_rate starts near 1 and falls below 0.5 within a CI budget."""
     cfg = load_task_config(
@@ -47,7 +53,7 @@ def test_hover_crash_rate_falls(tmp_path):
 
 
 def test_resume_continues_and_init_from_checks_shapes(tmp_path):
-    cfg = load_task_config("cartpole", ["num_envs=16", "runner.num_steps_per_env=8", "runner.max_iterations=2"])
+    cfg = load_task_config("cartpole", [*TINY, "runner.max_iterations=2"])
     t1 = Trainer(cfg, "cpu", tmp_path / "a", quiet=True)
     t1.learn()
     ckpt_path = latest_checkpoint(tmp_path / "a")
@@ -66,6 +72,7 @@ def test_resume_continues_and_init_from_checks_shapes(tmp_path):
         Trainer(hover, "cpu", tmp_path / "b", init_from=ckpt_path, quiet=True)
 
 
+@pytest.mark.slow
 def test_race_circle_learns_to_pass_gates(tmp_path):
     """Stage 3: from ~0 gates (random policy) to >= 1 gate per 8 s episode on the circle track."""
     cfg = load_task_config(
@@ -83,3 +90,74 @@ def test_race_circle_learns_to_pass_gates(tmp_path):
     assert max(gates[:3]) < 0.5, gates
     assert summary["goal"] is not None, gates
     assert "gates_passed_mean" in summary["final_metrics"]
+
+
+def test_collect_then_update_advance_rollout_and_policy(tmp_path):
+    """The loop's two phases: collect() fills PPO's storage, update() consumes it and moves the policy."""
+    cfg = load_task_config("cartpole", TINY)
+    tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    before = [p.detach().clone() for p in tr.alg.actor.parameters()]
+    collect_s = tr.collect()
+    assert collect_s > 0
+    assert tr.alg.storage.step == cfg.runner.num_steps_per_env  # a full rollout is stored
+    assert tr.obs is not None  # the rollout goes on from here next iteration
+    losses, update_s = tr.update()
+    assert update_s > 0 and {"value", "surrogate", "entropy"} <= losses.keys()
+    assert tr.alg.storage.step == 0  # consumed
+    after = list(tr.alg.actor.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
+    # The phases alone keep no books; learn() does.
+    assert tr.iteration == 0 and tr.env_steps == 0 and not tr.history
+    tr.learn(2)
+    per_iter = cfg.num_envs * cfg.runner.num_steps_per_env
+    assert [h["env_steps"] for h in tr.history] == [per_iter, 2 * per_iter]
+    assert [h["iteration"] for h in tr.history] == [0, 1] and tr.iteration == 2
+
+
+def test_summary_final_metrics_are_the_env_metrics(tmp_path):
+    """summary.json reports every metric the env reports (not a fixed list), minus its counters."""
+    cfg = load_task_config("cartpole", [*TINY, "runner.max_iterations=1"])
+    tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    env_keys = set(tr.env.episode_stats(clear=False)) - set(EPISODE_COUNTERS)
+    summary = tr.learn()
+    saved = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert set(saved["final_metrics"]) == set(summary["final_metrics"]) == env_keys
+    assert saved["iterations"] == 1 and (tmp_path / "run" / "model_0.pt").is_file()
+
+
+def test_report_names_and_progress_line():
+    """Grouped metrics keep their TensorBoard name; the progress line shows only reported metrics."""
+
+    class Writer:
+        def __init__(self):
+            self.tags: dict[str, float] = {}
+
+        def add_scalar(self, tag, value, step):
+            self.tags[tag] = value
+
+    m = {
+        "iteration": 0,
+        "env_steps": 128,
+        "wall_s": 1.0,
+        "episode_length": 20.0,
+        "episode_return": 20.0,
+        "Episode_Reward/alive": 20.0,
+        "crash_rate": float("nan"),
+        "action_std": 1.0,
+        "collect_s": 0.5,
+        "learn_s": 0.5,
+    }
+    w = Writer()
+    log_scalars(w, m)
+    assert w.tags == {
+        "train/episode_length": 20.0,
+        "train/episode_return": 20.0,
+        "Episode_Reward/alive": 20.0,
+        "train/action_std": 1.0,
+        "train/collect_s": 0.5,
+        "train/learn_s": 0.5,
+    }
+    line = progress_line(m, 10, 128.0, 9.0)
+    assert "crash nan" in line and "dist" not in line and "final" not in line and "gates" not in line
+    line = progress_line({**m, "gates_passed_mean": 1.5, "nan_resets": 2.0}, 10, 128.0, 9.0)
+    assert "gates 1.50" in line and "nan_resets 2" in line

@@ -1,0 +1,81 @@
+"""rsl-rl glue: the runner configuration of a task and the runner that builds PPO."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from warpquad import distributed
+from warpquad.config import TaskConfig
+from warpquad.distributed import DistInfo
+from warpquad.env import WarpEnv
+
+
+def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
+    """The rsl-rl 5.x runner configuration of a task."""
+    p, pol = cfg.ppo, cfg.policy
+    return {
+        "num_steps_per_env": cfg.runner.num_steps_per_env,
+        "save_interval": cfg.runner.save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+        "algorithm": {
+            "class_name": "PPO",
+            "learning_rate": p.learning_rate,
+            "schedule": p.schedule,
+            "desired_kl": p.desired_kl,
+            "num_learning_epochs": p.num_learning_epochs,
+            "num_mini_batches": p.num_mini_batches,
+            "clip_param": p.clip_param,
+            "gamma": p.gamma,
+            "lam": p.lam,
+            "value_loss_coef": p.value_loss_coef,
+            "entropy_coef": p.entropy_coef,
+            "max_grad_norm": p.max_grad_norm,
+            "use_clipped_value_loss": p.use_clipped_value_loss,
+        },
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(pol.actor_hidden_dims),
+            "activation": pol.activation,
+            "obs_normalization": pol.obs_normalization,
+            "distribution_cfg": {
+                "class_name": "GaussianDistribution",
+                "init_std": pol.init_std,
+                "std_type": pol.std_type,
+            },
+        },
+        "critic": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(pol.critic_hidden_dims),
+            "activation": pol.activation,
+            "obs_normalization": pol.obs_normalization,
+        },
+    }
+
+
+class Runner(OnPolicyRunner):
+    """rsl-rl's runner; under torchrun on the CPU its multi-GPU PPO runs over gloo.
+
+    For CUDA ranks rsl-rl itself reads the torchrun environment, checks that the device is
+    cuda:LOCAL_RANK and starts NCCL. CPU ranks take the same PPO code path (gradient all-reduce
+    after each minibatch, parameter broadcast, learning-rate broadcast) over a gloo group.
+    """
+
+    def _configure_multi_gpu(self) -> None:
+        info = DistInfo.from_env()
+        if not info.enabled or torch.device(self.device).type == "cuda":
+            super()._configure_multi_gpu()
+            return
+        distributed.init_cpu_process_group(info)
+        self.gpu_world_size, self.gpu_global_rank, self.gpu_local_rank = info.world_size, info.rank, info.local_rank
+        self.is_distributed = True
+        self.cfg["multi_gpu"] = {"global_rank": info.rank, "local_rank": info.local_rank, "world_size": info.world_size}
+
+
+def make_runner(env: WarpEnv, cfg: TaskConfig, device: str) -> OnPolicyRunner:
+    """rsl-rl's runner (it builds PPO, the actor and the critic), without its model printout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return Runner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
