@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from warpquad.cli import fail, pick_device
+from warpquad.cli import add_override_argument, fail, pick_device
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,14 +32,7 @@ def main(argv: list[str] | None = None) -> int:
         default=100,
         help="race tasks: also report deterministic gates per episode over N random-start episodes (0: skip)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override for the rollout, e.g. --set hover.target_index=1",
-    )
+    add_override_argument(p, "for the rollout, e.g. --set hover.target_index=1 (repeatable)")
     args = p.parse_args(argv)
     try:
         from warpquad.playback import evaluate_gates, export, load_policy, rollout

@@ -13,7 +13,7 @@ import signal
 import sys
 from pathlib import Path
 
-from warpquad.cli import fail, pick_device
+from warpquad.cli import add_override_argument, fail, pick_device
 from warpquad.config import ConfigError
 
 
@@ -28,7 +28,7 @@ def _interrupt_on_sigterm() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="hover", help="task name (cfg/<task>.yaml) or a task YAML path")
+    p.add_argument("--task", default="hover", help="task name (warpquad/cfg/<task>.yaml) or a task YAML path")
     p.add_argument("--device", default=None, help="cpu or cuda[:N] (default: cuda if available, else cpu)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: the task's)")
     p.add_argument("--max-iterations", type=int, default=None, help="PPO iterations (default: the task's)")
@@ -36,15 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-dir", default="runs", help="runs are written to LOG_DIR/<task>/<timestamp>/")
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue")
     p.add_argument("--init-from", default=None, help="checkpoint whose policy warm-starts this run")
-    p.add_argument("--track", default=None, help="race tasks: track name (cfg/tracks/) or track YAML file")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override, e.g. --set ppo.learning_rate=3e-4 (repeatable)",
-    )
+    p.add_argument("--track", default=None, help="race tasks: track name (warpquad/cfg/tracks/) or track YAML file")
+    add_override_argument(p, "e.g. --set ppo.learning_rate=3e-4 (repeatable)")
     p.add_argument("--no-graph", action="store_true", help="launch kernels eagerly instead of replaying a graph")
     args = p.parse_args(argv)
 

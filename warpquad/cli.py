@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import traceback
 
 from warpquad.errors import WarpquadError
+
+
+def add_override_argument(p: argparse.ArgumentParser, example: str) -> None:
+    """The repeatable `--set section.key=value` config override of train.py and play.py."""
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=f"config override, {example}"
+    )
 
 
 def pick_device(requested: str | None) -> str:
