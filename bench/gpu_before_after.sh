@@ -19,7 +19,7 @@ sweep() {  # label dir task
 sweep after . hover
 sweep before "$BASE" hover
 export PYTHONPATH="$SITE:$PWD"
-for t in hover race_circle; do
+for t in ${TTT_TASKS:-hover race_circle}; do
   timeout 150 python3 bench/time_to_threshold.py --task "$t" --device cuda --seeds 0 --json "$OUT/ttt_cuda.jsonl" \
     2>&1 | grep -v "^Module" | tee -a "$OUT/ttt_cuda.txt"
 done
