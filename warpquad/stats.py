@@ -10,9 +10,11 @@ turns the step's blocks into the values of `extras["log"]` and adds them to the 
 
 import enum
 import math
+from collections.abc import Iterator, MutableMapping
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 import warp as wp
 
 # Forward-only kernels: no adjoint code to generate and compile.
@@ -202,6 +204,40 @@ def fold_step(
                 step_io[s * STATS_BLOCK + k] = 0.0
 
 
+class StepLog(MutableMapping):
+    """One step's log values as a mapping of metric name -> 0-d tensor.
+
+    One device copy per step; the per-key tensors are made only when read (rsl-rl's logger reads
+    them once per iteration, warpquad's trainer never), which saves ~20 us of Python per step over
+    building a dict of tensors. Assigned keys (rsl-rl reshapes values in place) are kept aside."""
+
+    __slots__ = ("_index", "_values", "_assigned")
+
+    def __init__(self, index: dict[str, int], values: torch.Tensor) -> None:
+        self._index = index
+        self._values = values
+        self._assigned: dict[str, torch.Tensor] = {}
+
+    def __getitem__(self, key: str) -> torch.Tensor:
+        if key in self._assigned:
+            return self._assigned[key]
+        return self._values[self._index[key]]
+
+    def __setitem__(self, key: str, value: torch.Tensor) -> None:
+        if key not in self._index:
+            raise KeyError(key)
+        self._assigned[key] = value
+
+    def __delitem__(self, key: str) -> None:
+        raise TypeError("a step's log has a fixed set of metrics")
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+
 class EpisodeStats:
     """The step blocks, run totals and log buffer of one env, and their host-side reading.
 
@@ -212,11 +248,10 @@ class EpisodeStats:
     """
 
     def __init__(self, metrics: tuple[Metric, ...], num_shards: int, device: str) -> None:
-        import torch
-
         self.metrics = metrics
         self.num_shards = num_shards
         self.keys = tuple(m.key for m in metrics)
+        self._index = {k: i for i, k in enumerate(self.keys)}
         with wp.ScopedDevice(device):
             self.step = wp.zeros(num_shards * NUM_STATS, dtype=float)
             self.totals = wp.zeros(NUM_STATS, dtype=float)
@@ -226,7 +261,6 @@ class EpisodeStats:
         self.step_t = wp.to_torch(self.step).view(num_shards, NUM_STATS)
         self.totals_t = wp.to_torch(self.totals)
         self.log_t = wp.to_torch(self.log)
-        self._torch = torch
         self.clear()
         self.step_t[:] = self.totals_t  # cleared step blocks: zeros and NO_LAP
 
@@ -239,10 +273,10 @@ class EpisodeStats:
         metrics = [self.num_shards, self._num, self._den]
         wp.launch(fold_step, 1, inputs=metrics, outputs=[self.step, self.totals, self.log])
 
-    def log_dict(self) -> dict:
-        """The step's `extras["log"]`: fresh tensors, so a logger that keeps them per step
-        (rsl-rl's stock one does) sees each step's value, not the last one."""
-        return dict(zip(self.keys, self.log_t.clone().unbind(), strict=True))
+    def log_dict(self) -> StepLog:
+        """The step's `extras["log"]`: a copy of the log values, so a logger that keeps them per
+        step (rsl-rl's stock one does) sees each step's values, not the last ones."""
+        return StepLog(self._index, self.log_t.clone())
 
     def read(self, clear: bool) -> dict[str, float]:
         """The metrics over the episodes finished since the last clear (one host sync)."""
