@@ -191,3 +191,18 @@ def test_lap_is_timed_when_the_last_gate_of_a_lap_is_passed(race_env):
     assert float(ex["log"]["lap_time_best_s"]) == pytest.approx(100 * env.step_dt)
     s = env.episode_stats()
     assert s["laps_completed"] == env.num_envs and s["lap_time_mean_s"] == pytest.approx(2.0)
+
+
+def test_start_pose_share_of_random_starts():
+    """race.start_pose_prob: that share of random-start resets take off from the track's start pose."""
+    env = warpquad.make_env("race_circle", num_envs=2000, race__start_pose_prob=0.25)
+    start = np.array(env.track.start_position)
+    near_start = np.linalg.norm(env.view.qpos[:, :3].numpy() - start, axis=1) <= math.sqrt(3) * 0.1 + 1e-5
+    share = near_start.mean()
+    assert 0.21 < share < 0.29, share
+    assert (env.target_gate.numpy()[near_start] == 0).all()  # a take-off flies to gate 0 first
+    # The others start at a gate and target the next one, as without the option.
+    gates = np.array([g.position for g in env.track.gates])
+    t = env.target_gate.numpy()[~near_start]
+    at_gate = np.linalg.norm(env.view.qpos[~near_start, :3].numpy() - gates[(t - 1) % 8], axis=1)
+    assert at_gate.max() <= math.sqrt(3) * 0.1 + 1e-5

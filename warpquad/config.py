@@ -172,6 +172,9 @@ class RaceConfig:
     """A gate is passed when the drone comes within this distance of its centre (m)."""
     start_gate: Literal["random", "fixed"] = "random"
     """'random': spawn at a random gate i, target i+1 (the recipe); 'fixed': the track's start pose, target gate 0."""
+    start_pose_prob: float = 0.0
+    """With 'random' start gates: this fraction of resets spawns at the track's start pose (target
+    gate 0) instead, so that the policy also learns the take-off a race, and play.py, begins with."""
     spawn_pos_noise: float = 0.1
     """Spawn position perturbation, uniform per axis in +- this (m)."""
     spawn_max_tilt_rad: float = 0.1
@@ -191,6 +194,7 @@ class RaceConfig:
 
     def __post_init__(self) -> None:
         _require(self.gate_radius > 0, "race.gate_radius", "must be > 0")
+        _require(0.0 <= self.start_pose_prob <= 1.0, "race.start_pose_prob", "must be in [0, 1]")
         for name in ("spawn_pos_noise", "spawn_max_tilt_rad", "spawn_yaw_noise_rad", "spawn_max_lin_vel"):
             _require(getattr(self, name) >= 0, f"race.{name}", "must be >= 0")
         _require(self.spawn_max_ang_vel >= 0, "race.spawn_max_ang_vel", "must be >= 0")

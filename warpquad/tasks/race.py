@@ -52,6 +52,7 @@ class RaceParams:
     gate_radius: float
     gate_bonus: float
     random_start: bool
+    start_pose_prob: float
     start_pos: wp.vec3
     start_quat: wp.vec4  # w,x,y,z
     pos_noise: float
@@ -133,7 +134,8 @@ def race_spawn(
     rb: RaceBuffers,
 ):
     """A fresh race episode. Random start gate: spawn at gate i (perturbed), facing gate i+1, which
-    is the target. Fixed start: the track's start pose (perturbed), target gate 0."""
+    is the target, or with probability `start_pose_prob` at the start pose. Fixed start: the
+    track's start pose (perturbed), target gate 0."""
     num_gates = r.gate_pos.shape[0]
     state = env.rng[worldid]
     noise = wp.vec3(
@@ -147,7 +149,10 @@ def race_spawn(
     target = int(0)
     pos = r.start_pos + noise
     quat = r.start_quat
-    if r.random_start:
+    from_start_pose = not r.random_start
+    if r.random_start and r.start_pose_prob > 0.0:  # no extra draw at 0: the recipe's runs repeat
+        from_start_pose = wp.randf(state) < r.start_pose_prob
+    if not from_start_pose:
         start = wp.randi(state, 0, num_gates)
         target = (start + 1) % num_gates
         pos = r.gate_pos[start] + noise
@@ -307,6 +312,7 @@ class RaceEnv(QuadEnv):
         r.gate_radius = rc.gate_radius
         r.gate_bonus = self.cfg.reward.gate_bonus
         r.random_start = rc.start_gate == "random"
+        r.start_pose_prob = rc.start_pose_prob
         r.start_pos = wp.vec3(*self.track.start_position)
         r.start_quat = wp.vec4(*self.track.start_quat)
         r.pos_noise = rc.spawn_pos_noise
