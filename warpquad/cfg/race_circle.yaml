@@ -13,6 +13,11 @@ race:
   track: circle
   gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
+  # A fifth of the resets take off from the track's start pose (0.2 m up, 1.3 m below gate 0), the
+  # pose a race and play.py begin with. Without it the final checkpoint of a default run held
+  # ~1.6 m from gate 0 for the whole 24 s rollout (as reported, seeds 0 and 1); with it (seed 0,
+  # BENCHMARKS.md) the final checkpoint flies 54 gates in 24 s from the start pose.
+  start_pose_prob: 0.2
 reward:
   progress: 1.0
   orientation: -0.2
