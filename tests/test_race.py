@@ -117,7 +117,7 @@ def test_gate_pass_advances_once_without_progress_jump(race_env):
 
 
 def test_random_start_gates_cover_every_gate():
-    env = warpquad.make_env("race_circle", num_envs=512, device="cpu")
+    env = warpquad.make_env("race_circle", num_envs=512, device="cpu", race__start_pose_prob=0.0)
     targets = env.target_gate.numpy()
     assert set(targets.tolist()) == set(range(env.num_gates))
     gates = np.array([g.position for g in env.track.gates])
