@@ -13,6 +13,10 @@ race:
   track: split_s
   gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
+  # A fifth of the resets take off from the track's start pose, the pose a race and play.py begin
+  # with (seed 0, BENCHMARKS.md: the final checkpoint flies 11 gates in 24 s from it, no crash; the
+  # issue report had 8 gates and a crash without it).
+  start_pose_prob: 0.2
 reward:
   progress: 1.0
   orientation: -0.2
