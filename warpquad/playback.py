@@ -119,8 +119,9 @@ def _record(recorder, env: WarpEnv, t: int, action: torch.Tensor, reward: float,
 
 
 def evaluate_gates(path: Path, device: str, episodes: int = 100, overrides: list[str] | None = None) -> dict:
-    """Deterministic gates per episode over `episodes` random-start episodes (one per env)."""
-    lp = load_policy(path, episodes, device, ["race.start_gate=random", *(overrides or [])])
+    """Deterministic gates per episode over `episodes` random-start-gate episodes (one per env; no
+    start-pose take-offs, whatever the training config mixed in)."""
+    lp = load_policy(path, episodes, device, ["race.start_gate=random", "race.start_pose_prob=0.0", *(overrides or [])])
     env = lp.env
     obs, _ = env.reset()
     env.episode_stats(clear=True)
