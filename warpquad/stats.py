@@ -164,6 +164,15 @@ def shard_sum(step: wp.array(dtype=float), num_shards: int, k: int) -> float:
     return total
 
 
+@wp.func
+def shard_min(step: wp.array(dtype=float), num_shards: int, k: int, start: float) -> float:
+    """Statistic k of the step, the minimum over the shards' blocks and `start`."""
+    best = float(start)
+    for s in range(num_shards):
+        best = wp.min(best, step[s * STATS_BLOCK + k])
+    return best
+
+
 @wp.kernel
 def fold_step(
     # Model:
@@ -180,28 +189,22 @@ def fold_step(
     to the run totals, the step's blocks cleared. A mean keeps its last value through steps that
     counted nothing for it (no episode ended, no lap was flown); a sum is the step's own."""
     for i in range(metric_num.shape[0]):
-        num = shard_sum(step_io, num_shards, metric_num[i])
         if metric_num[i] == BEST_LAP_INDEX:
-            best = float(NO_LAP)
-            for s in range(num_shards):
-                best = wp.min(best, step_io[s * STATS_BLOCK + BEST_LAP_INDEX])
+            best = shard_min(step_io, num_shards, BEST_LAP_INDEX, NO_LAP)
             log_out[i] = wp.where(best < NO_LAP, best, log_out[i])
         elif metric_den[i] < 0:
-            log_out[i] = num
+            log_out[i] = shard_sum(step_io, num_shards, metric_num[i])
         else:
             den = shard_sum(step_io, num_shards, metric_den[i])
+            num = shard_sum(step_io, num_shards, metric_num[i])
             log_out[i] = wp.where(den > 0.0, num / wp.max(den, 1.0e-12), log_out[i])
     for k in range(STATS_BLOCK):
         if k == BEST_LAP_INDEX:
-            best = float(totals_io[k])
-            for s in range(num_shards):
-                best = wp.min(best, step_io[s * STATS_BLOCK + k])
-                step_io[s * STATS_BLOCK + k] = NO_LAP
-            totals_io[k] = best
+            totals_io[k] = shard_min(step_io, num_shards, k, totals_io[k])
         else:
             totals_io[k] = totals_io[k] + shard_sum(step_io, num_shards, k)
-            for s in range(num_shards):
-                step_io[s * STATS_BLOCK + k] = 0.0
+    for j in range(num_shards * STATS_BLOCK):
+        step_io[j] = wp.where(j % STATS_BLOCK == BEST_LAP_INDEX, NO_LAP, 0.0)
 
 
 class StepLog(MutableMapping):
@@ -258,11 +261,10 @@ class EpisodeStats:
             self.log = wp.zeros(len(metrics), dtype=float)
             self._num = wp.array([int(m.num) for m in metrics], dtype=int)
             self._den = wp.array([-1 if m.den is None else int(m.den) for m in metrics], dtype=int)
-        self.step_t = wp.to_torch(self.step).view(num_shards, NUM_STATS)
         self.totals_t = wp.to_torch(self.totals)
         self.log_t = wp.to_torch(self.log)
         self.clear()
-        self.step_t[:] = self.totals_t  # cleared step blocks: zeros and NO_LAP
+        clear(wp.to_torch(self.step).view(num_shards, NUM_STATS))
 
     def block(self, shard_index: int) -> wp.array:
         """The statistics block a shard's kernels add to."""
