@@ -26,7 +26,7 @@ from tensordict import TensorDict
 from warpquad.config import TaskConfig
 from warpquad.math import is_finite_row
 from warpquad.sim import Shard, Simulator, num_cpu_shards
-from warpquad.stats import NUM_TERMS, EpisodeStats, Metric, Stat, Term, record_episode, record_terms
+from warpquad.stats import NUM_TERMS, EpisodeStats, Metric, Stat, record_episode, record_terms
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -134,10 +134,8 @@ class WarpEnv(VecEnv):
 
     num_obs: int
     num_actions: int
-    terms: tuple[Term, ...]
-    """The reward terms the task pays (logged as Episode_Reward/<term>)."""
     metrics: tuple[Metric, ...]
-    """What `episode_stats()` and `extras["log"]` report."""
+    """What `episode_stats()` and `extras["log"]` report (with `reward_metrics` of the terms the task pays)."""
     view_cls: type[EnvView] = EnvView
 
     def __init__(self, cfg: TaskConfig, device: str = "cpu") -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from warpquad.config import TaskConfig, apply_overrides, to_dict
+from warpquad.config import TaskConfig, apply_overrides, config_from_dict, to_dict
 from warpquad.env import WarpEnv
 from warpquad.tasks import env_from_config
 from warpquad.tasks.quad import QuadEnv
@@ -28,8 +28,6 @@ class LoadedPolicy:
 
 def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[str] | None = None) -> LoadedPolicy:
     """Build the checkpoint's env with `num_envs` envs and its deterministic policy."""
-    from warpquad.config import config_from_dict  # per-task schemas: dispatch on data["task"]
-
     path = Path(path)
     ckpt = load_checkpoint(path)
     cfg = checkpoint_config(path, ckpt)

@@ -103,10 +103,9 @@ class CartpoleEnv(WarpEnv):
     cfg: CartpoleTaskConfig
     num_obs = 4
     num_actions = 1
-    terms = (Term.ALIVE,)
     step_kernel = cartpole_step
     reset_kernel = cartpole_reset
-    metrics = EPISODE_METRICS + reward_metrics(terms)
+    metrics = EPISODE_METRICS + reward_metrics((Term.ALIVE,))
 
     def _mjcf(self):
         return ASSET_DIR / "cartpole.xml"

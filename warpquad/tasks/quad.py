@@ -165,7 +165,6 @@ class QuadEnv(WarpEnv):
     view: QuadView
     view_cls = QuadView
     num_actions = 4
-    terms = QUAD_TERMS
     metrics = EPISODE_METRICS + DISTANCE_METRICS + reward_metrics(QUAD_TERMS)
 
     def __init__(self, cfg: QuadTaskConfig, device: str = "cpu") -> None:

@@ -247,7 +247,6 @@ class RaceEnv(QuadEnv):
     view_cls = RaceView
     step_kernel = race_step
     reset_kernel = race_reset
-    terms = RACE_TERMS
     metrics = EPISODE_METRICS + DISTANCE_METRICS + GATE_METRICS + reward_metrics(RACE_TERMS)
 
     def __init__(self, cfg: RaceTaskConfig, device: str = "cpu", track: Track | None = None) -> None:
