@@ -46,23 +46,29 @@ race)
   ttt race_circle "16384 envs, 5x8" 80 num_envs=16384 ppo.num_mini_batches=8
   ttt race_circle "8192 envs, 5x8" 100 num_envs=8192 ppo.num_mini_batches=8
   ;;
-seeds)
+runs|seeds)
+  if [[ $1 == seeds ]]; then
+    RUNS=""
+    for task in ${TASKS:-race_circle race_circle_dr race_splits}; do
+      for seed in ${SEEDS:-0 1 2}; do RUNS+=" $task:$seed"; done
+    done
+  fi
+  export OMP_NUM_THREADS=1  # many processes on 16 cores
   # All runs at once (launch-bound processes share the GPU well); a run still going after
   # TRAIN_S seconds is interrupted (SIGINT: it saves its checkpoint) so that the evaluations fit.
-  for task in ${TASKS:-race_circle race_circle_dr race_splits}; do
-    for seed in ${SEEDS:-0 1 2}; do
-      timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device cuda --seed "$seed" \
-        --log-dir "$OUT/runs/s$seed" > "$OUT/train_${task}_s$seed.txt" 2>&1 &
-    done
+  for r in $RUNS; do
+    task=${r%%:*} seed=${r##*:}
+    timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device cuda --seed "$seed" \
+      --log-dir "$OUT/runs/s$seed" > "$OUT/train_${task}_s$seed.txt" 2>&1 &
   done
   wait
-  for task in ${TASKS:-race_circle race_circle_dr race_splits}; do
-    for seed in ${SEEDS:-0 1 2}; do
-      run=$(ls -d "$OUT/runs/s$seed/$task"/*/ | tail -1)
-      last=$(ls -v "$run"model_*.pt | tail -1)
-      python3 play.py --checkpoint "$last" --device cuda --steps 1200 --episodes 100 --perturb all \
-        --json "$OUT/play_${task}_s$seed.json" > "$OUT/play_${task}_s$seed.txt" 2>&1 &
-    done
+  [[ ${EVAL:-1} == 0 ]] && exit 0  # the checkpoints come back in $OUT: evaluate them elsewhere
+  for r in $RUNS; do
+    task=${r%%:*} seed=${r##*:}
+    run=$(ls -d "$OUT/runs/s$seed/$task"/*/ | tail -1)
+    last=$(ls -v "$run"model_*.pt | tail -1)
+    python3 play.py --checkpoint "$last" --device cuda --steps 1200 --episodes 100 --perturb "${PERTURB:-all}" \
+      --json "$OUT/play_${task}_s$seed.json" > "$OUT/play_${task}_s$seed.txt" 2>&1 &
   done
   wait
   grep -h -E "^done:|gates_passed:|crashed:" "$OUT"/train_*.txt "$OUT"/play_*.txt | cut -c1-160

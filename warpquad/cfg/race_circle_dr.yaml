@@ -49,6 +49,9 @@ ppo:
   num_mini_batches: 16
   entropy_coef: 0.005
 policy:
+  # Beta actions, as race_circle: the Gaussian DR policy's thrust mean sat at the +1 bound, and
+  # deterministically the light vehicle climbed over the low gates (18% of its nominal gates).
+  distribution: beta
   actor_hidden_dims: [64, 64]
   critic_hidden_dims: [64, 64]
   init_std: 1.0

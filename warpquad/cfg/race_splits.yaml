@@ -32,6 +32,9 @@ ppo:
   num_mini_batches: 16
   entropy_coef: 0.005
 policy:
+  # Beta actions, as race_circle (a Gaussian mean at the action bound flies differently
+  # deterministically than its clipped samples did in training).
+  distribution: beta
   actor_hidden_dims: [64, 64]
   critic_hidden_dims: [64, 64]
   init_std: 1.0

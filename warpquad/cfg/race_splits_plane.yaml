@@ -1,0 +1,53 @@
+# race_splits through oriented gates (issue 10): a pass is a forward crossing of the gate's
+# opening, tested on every physics substep; the 0.1 m frames of all gates are crashes. The
+# policy also sees the next two gates' corners in its body frame and its body-frame velocity.
+task: race
+num_envs: 4096
+seed: 0
+vehicle: cf2
+sim:
+  physics_dt: 0.005
+  substeps: 4
+termination:
+  episode_length_s: 8.0        # 400 steps; the world box comes from the track
+race:
+  track: split_s
+  gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
+  start_gate: random
+  # A fifth of the resets take off from the track's start pose, the pose a race and play.py begin
+  # with (seed 0, BENCHMARKS.md: the final checkpoint flies 11 gates in 24 s from it, no crash; the
+  # issue report had 8 gates and a crash without it).
+  start_pose_prob: 0.2
+  gate_mode: plane
+  gate_border: 0.1
+  obs_next_next_gate: true
+  obs_gate_frame: true
+  obs_body_velocity: true
+reward:
+  progress: 1.0
+  orientation: -0.2
+  crash: -5.0
+  alive: 0.1
+  gate_bonus: 5.0             # on passing the target gate
+ppo:
+  learning_rate: 1.0e-3
+  schedule: adaptive
+  num_learning_epochs: 5
+  # 16 minibatches (4x the gradient steps of 4) kept the action std high enough to leave the
+  # hover optimum for the gates; with 4 the policy hovered safely and stopped (issue probe).
+  num_mini_batches: 16
+  entropy_coef: 0.005
+policy:
+  # Beta actions, as race_circle (a Gaussian mean at the action bound flies differently
+  # deterministically than its clipped samples did in training).
+  distribution: beta
+  actor_hidden_dims: [64, 64]
+  critic_hidden_dims: [64, 64]
+  init_std: 1.0
+  obs_normalization: true     # metres of corners and m/s of velocity side by side
+runner:
+  num_steps_per_env: 24
+  max_iterations: 400
+  save_interval: 25
+  goal_crash_rate: 0.05
+  goal_gates_passed: 3.55
