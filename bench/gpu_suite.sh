@@ -9,6 +9,9 @@
 #                                        # GPU (their wall times are not time-to-goal figures), then each
 #                                        # final checkpoint: play.py's 24 s start-pose rollout and
 #                                        # --episodes 100 --perturb all
+#   RUNS="race_splits:0 race_splits_racer:0:reward.body_rate=-0.01,runner.max_iterations=800" \
+#     bash bench/gpu_suite.sh runs       # as seeds, for any list of task:seed[:overrides] (EVAL=0: train
+#                                        # only; TRAIN_S: the seconds before a run is interrupted)
 set -uo pipefail
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
@@ -54,22 +57,30 @@ runs|seeds)
     done
   fi
   export OMP_NUM_THREADS=1  # many processes on 16 cores
+  k=0
   # All runs at once (launch-bound processes share the GPU well); a run still going after
   # TRAIN_S seconds is interrupted (SIGINT: it saves its checkpoint) so that the evaluations fit.
-  for r in $RUNS; do
-    task=${r%%:*} seed=${r##*:}
-    timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device cuda --seed "$seed" \
-      --log-dir "$OUT/runs/s$seed" > "$OUT/train_${task}_s$seed.txt" 2>&1 &
+  for r in $RUNS; do  # task:seed[:key=value,key=value]: the run's name is task_s<seed>[_<k>]
+    IFS=: read -r task seed sets <<< "$r"
+    name=${task}_s$seed args=()
+    if [[ -n $sets ]]; then
+      name+=_$(( ++k ))
+      IFS=, read -ra kv <<< "$sets"
+      for o in "${kv[@]}"; do args+=(--set "$o"); done
+    fi
+    echo "$name: $task seed $seed ${args[*]}" >> "$OUT/runs.txt"
+    timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device "${DEVICE:-cuda}" --seed "$seed" "${args[@]}" ${SMOKE:+--max-iterations 1 --num-envs 64} \
+      --log-dir "$OUT/runs/$name" > "$OUT/train_$name.txt" 2>&1 &
   done
   wait
   [[ ${EVAL:-1} == 0 ]] && exit 0  # the checkpoints come back in $OUT: evaluate them elsewhere
-  for r in $RUNS; do
-    task=${r%%:*} seed=${r##*:}
-    run=$(ls -d "$OUT/runs/s$seed/$task"/*/ | tail -1)
+  while read -r name _; do
+    name=${name%:}
+    run=$(ls -d "$OUT/runs/$name"/*/*/ | tail -1)
     last=$(ls -v "$run"model_*.pt | tail -1)
-    python3 play.py --checkpoint "$last" --device cuda --steps 1200 --episodes 100 --perturb "${PERTURB:-all}" \
-      --json "$OUT/play_${task}_s$seed.json" > "$OUT/play_${task}_s$seed.txt" 2>&1 &
-  done
+    python3 play.py --checkpoint "$last" --device "${DEVICE:-cuda}" --steps "${SMOKE:-1200}" --episodes "${SMOKE:-100}" --perturb "${PERTURB:-all}" \
+      --json "$OUT/play_$name.json" > "$OUT/play_$name.txt" 2>&1 &
+  done < "$OUT/runs.txt"
   wait
   grep -h -E "^done:|gates_passed:|crashed:" "$OUT"/train_*.txt "$OUT"/play_*.txt | cut -c1-160
   ;;

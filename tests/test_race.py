@@ -206,3 +206,24 @@ def test_start_pose_share_of_random_starts():
     t = env.target_gate.numpy()[~near_start]
     at_gate = np.linalg.norm(env.view.qpos[~near_start, :3].numpy() - gates[(t - 1) % 8], axis=1)
     assert at_gate.max() <= math.sqrt(3) * 0.1 + 1e-5
+
+
+def test_body_rate_penalty_is_the_weighted_rate_norm():
+    """The reward of a spinning drone differs from the same env without the penalty by exactly
+    w |omega| of the state after the step, and the term has its own per-episode log."""
+    rewards, rates = [], []
+    for w in (0.0, -0.1):
+        env = warpquad.make_env("race_circle", num_envs=16, device="cpu", reward__body_rate=w)
+        env.reset()
+        _place(env, (0.0, 0.0, 1.5))
+        env.view.qvel[:, 3:6] = torch.linspace(0.5, 3.0, 16)[:, None] * torch.tensor([1.0, -2.0, 0.5])
+        env.view.potential[:] = -float(np.linalg.norm(env.track.gates[0].position - np.array([0.0, 0.0, 1.5])))
+        env.target_gate[:] = 0
+        _, r, _, _ = env.step(torch.zeros(16, 4))
+        rewards.append(r.numpy().copy())
+        rates.append(np.linalg.norm(env.view.qvel[:, 3:6].numpy(), axis=1))
+        keys = {m.key for m in env.metrics}
+        assert ("Episode_Reward/body_rate" in keys) == (w != 0.0)
+    np.testing.assert_allclose(rates[0], rates[1], atol=1e-6)
+    assert rates[1].min() > 0.3
+    np.testing.assert_allclose(rewards[1] - rewards[0], -0.1 * rates[1], atol=1e-5)

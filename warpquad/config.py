@@ -116,10 +116,13 @@ class RewardConfig:
 
 @dataclass
 class RaceRewardConfig(RewardConfig):
-    """The quadcopter reward terms plus the gate bonus."""
+    """The quadcopter reward terms plus the gate bonus and a body-rate penalty."""
 
     gate_bonus: float = 5.0
     """Reward for passing the target gate."""
+    body_rate: float = 0.0
+    """Weight of |omega| (rad/s), the body-rate norm, every step (Swift's reward penalises it;
+    off in the recipe's tasks). Use a negative weight."""
 
 
 @dataclass

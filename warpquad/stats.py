@@ -29,6 +29,7 @@ class Term(enum.IntEnum):
     CRASH = 2
     ALIVE = 3
     GATE = 4
+    BODY_RATE = 5
 
 
 NUM_TERMS = wp.constant(len(Term))

@@ -3,7 +3,8 @@ resets and the gate observation.
 
 Reward: the quadcopter terms of `quad.py` toward the target gate, plus `gate_bonus` on a pass
 without a crash. On a pass the target advances (looping), the potential is re-based on the new
-target so that the progress term has no jump, and the observation (written after the reward in
+target so that the progress term has no jump; `body_rate` weighs |omega| every step (Swift's
+penalty, off by default). The observation (written after the reward in
 the same kernel) shows the new gate in that step.
 
 Gate rule (`race.gate_mode`):
@@ -83,6 +84,7 @@ class RaceParams:
     plane_gates: bool  # gate_mode 'plane' (else 'sphere')
     gate_radius: float
     gate_bonus: float
+    w_body_rate: float
     random_start: bool
     start_pose_prob: float
     pos_noise: float
@@ -143,6 +145,9 @@ def race_reward(
         target = rb.target_gate[worldid]
         gate = race_gate(worldid, r, rb, track, target)
         reward = shaping_reward(worldid, p, pos, gate, env, qb)
+        if r.w_body_rate != 0.0:
+            rates = wp.vec3(env.qvel[worldid, 3], env.qvel[worldid, 4], env.qvel[worldid, 5])
+            reward += pay(env, worldid, Term.BODY_RATE, r.w_body_rate * wp.length(rates))
         dist = wp.length(pos - gate)
         crashed = not in_box(pos, r.gates.world_low[track], r.gates.world_high[track])
         through = dist < r.gate_radius
@@ -402,6 +407,8 @@ class RaceEnv(QuadEnv):
         self.num_obs = cfg.race.num_obs
         self.plane_gates = cfg.race.gate_mode == "plane"
         self._track_gates = torch.tensor([len(t.gates) for t in self.tracks], device=device)
+        if cfg.reward.body_rate != 0.0:
+            self.metrics = self.metrics + reward_metrics((Term.BODY_RATE,))
         super().__init__(cfg, device)
 
     def _alloc_task_buffers(self) -> None:
@@ -537,6 +544,7 @@ class RaceEnv(QuadEnv):
         r.plane_gates = self.plane_gates
         r.gate_radius = rc.gate_radius
         r.gate_bonus = self.cfg.reward.gate_bonus
+        r.w_body_rate = self.cfg.reward.body_rate
         r.random_start = rc.start_gate == "random"
         r.start_pose_prob = rc.start_pose_prob
         r.pos_noise = rc.spawn_pos_noise
