@@ -227,3 +227,57 @@ def test_body_rate_penalty_is_the_weighted_rate_norm():
     np.testing.assert_allclose(rates[0], rates[1], atol=1e-6)
     assert rates[1].min() > 0.3
     np.testing.assert_allclose(rewards[1] - rewards[0], -0.1 * rates[1], atol=1e-5)
+
+
+def _accelerometer_env(**kw):
+    return warpquad.make_env(
+        "race_circle", num_envs=32, device="cpu", race__obs_acceleration=True, race__obs_last_action=True, **kw
+    )
+
+
+def test_accelerometer_and_last_action_observation():
+    """The accelerometer slots are R^T ((v1 - v0) / dt + g z) re-derived in NumPy from the
+    velocities before and after a step; the last four slots are the step's action (zeros at a
+    reset, where the accelerometer reads gravity alone)."""
+    from tests.reference import quat_to_mat
+
+    env = _accelerometer_env()
+    assert env.num_obs == 16 + 3 + 4
+    obs = env.reset()[0]["policy"].numpy()
+    np.testing.assert_array_equal(obs[:, -4:], 0.0)
+    for k in range(env.num_envs):
+        up = quat_to_mat(env.view.qpos[k, 3:7].numpy()).T @ np.array([0.0, 0.0, 9.81])
+        np.testing.assert_allclose(obs[k, -7:-4], up, atol=1e-3)
+    v0 = env.view.qvel[:, :3].numpy().copy()
+    action = torch.rand(env.num_envs, 4) * 2.0 - 1.0
+    obs, _, done, _ = env.step(action)
+    assert not done.any()
+    obs = obs["policy"].numpy()
+    v1 = env.view.qvel[:, :3].numpy()
+    g = float(-env.vehicle.mjm.opt.gravity[2])
+    for k in range(env.num_envs):
+        rot = quat_to_mat(env.view.qpos[k, 3:7].numpy())
+        expected = rot.T @ ((v1[k] - v0[k]) / env.step_dt + np.array([0.0, 0.0, g]))
+        np.testing.assert_allclose(obs[k, -7:-4], expected, atol=2e-3)
+    np.testing.assert_allclose(obs[:, -4:], action.numpy(), atol=1e-6)
+    # Full collective thrust climbs: the body-z reading exceeds gravity.
+    obs, _, _, _ = env.step(torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1))
+    obs, _, _, _ = env.step(torch.tensor([[1.0, 0.0, 0.0, 0.0]]).repeat(env.num_envs, 1))
+    assert (obs["policy"][:, -5] > 1.2 * g).all()
+
+
+def test_accelerometer_noise():
+    """obs_noise.acceleration: the reading at a reset is gravity in the body frame plus noise of that std."""
+    from tests.reference import quat_to_mat
+
+    env = warpquad.make_env(
+        "race_circle",
+        num_envs=512,
+        device="cpu",
+        race__obs_acceleration=True,
+        randomize__obs_noise__acceleration=0.5,
+    )
+    obs = env.reset()[0]["policy"].numpy()
+    up = np.stack([quat_to_mat(q).T @ np.array([0.0, 0.0, 9.81]) for q in env.view.qpos[:, 3:7].numpy()])
+    residual = obs[:, -3:] - up
+    assert abs(residual.mean()) < 0.05 and 0.45 < residual.std() < 0.55

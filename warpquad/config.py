@@ -226,6 +226,13 @@ class RaceConfig:
     (y, z) = (+w/2, +h/2), (-w/2, +h/2), (-w/2, -h/2), (+w/2, -h/2)."""
     obs_body_velocity: bool = False
     """Append the linear velocity in the body frame (3 more)."""
+    obs_acceleration: bool = False
+    """Append the accelerometer's reading (3 more): the specific force of the last policy step,
+    (v_t - v_t-1) / dt + (0, 0, g), in the body frame (m/s^2; +g along body z at rest). With
+    obs_last_action a memoryless policy sees what its command did, so it can tell a heavy or weak
+    vehicle from a nominal one."""
+    obs_last_action: bool = False
+    """Append the action of this step (4 more; zeros after a reset)."""
 
     def __post_init__(self) -> None:
         given = [k for k, v in (("track", self.track), ("tracks", self.tracks), ("generator", self.generator)) if v]
@@ -257,6 +264,8 @@ class RaceConfig:
             + 4 * self.obs_gate_orientation
             + 12 * gates * self.obs_gate_frame
             + 3 * self.obs_body_velocity
+            + 3 * self.obs_acceleration
+            + 4 * self.obs_last_action
         )
 
 
@@ -374,14 +383,16 @@ class ObservationNoiseConfig:
     """m/s."""
     rates: float = 0.0
     """rad/s (on top of the per-episode rate bias)."""
+    acceleration: float = 0.0
+    """m/s^2, on the accelerometer slots (race.obs_acceleration)."""
 
     def __post_init__(self) -> None:
-        for name in ("position", "attitude", "velocity", "rates"):
+        for name in ("position", "attitude", "velocity", "rates", "acceleration"):
             _require(getattr(self, name) >= 0, f"randomize.obs_noise.{name}", "must be >= 0")
 
     @property
     def active(self) -> bool:
-        return max(self.position, self.attitude, self.velocity, self.rates) > 0
+        return max(self.position, self.attitude, self.velocity, self.rates, self.acceleration) > 0
 
 
 @dataclass

@@ -32,6 +32,7 @@ PERTURBATIONS: dict[str, Callable[[TaskConfig], list[str]]] = {
         "randomize.obs_noise.attitude=0.01",
         "randomize.obs_noise.velocity=0.1",
         "randomize.obs_noise.rates=0.1",
+        "randomize.obs_noise.acceleration=0.3",  # read only by policies with the accelerometer
         "randomize.rate_bias=0.05",
     ],
 }

@@ -78,6 +78,11 @@ def observation_layout(cfg: TaskConfig) -> list[ObsGroup]:
                     groups.append(ObsGroup(f"{name}_CORNER{k}", xyz, doc))
         if getattr(r, "obs_body_velocity", False):
             groups.append(ObsGroup("BODY_VEL", xyz, "linear velocity (m/s), body frame"))
+        if r.obs_acceleration:
+            doc = "accelerometer: specific force over the last policy step (m/s^2), body frame, +g up at rest"
+            groups.append(ObsGroup("ACC", xyz, doc))
+        if r.obs_last_action:
+            groups.append(ObsGroup("LAST_ACTION", ["THRUST", "ROLL", "PITCH", "YAW"], "the previous policy output"))
     return groups
 
 

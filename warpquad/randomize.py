@@ -50,6 +50,7 @@ class RandomizeParams:
     noise_att: float
     noise_vel: float
     noise_rates: float
+    noise_acc: float
     body_id: int
     nominal_mass: float
     nominal_inertia: wp.vec3
@@ -95,6 +96,7 @@ def randomize_params(rc: RandomizeConfig, body_id: int, mass: float, inertia, su
     n = rc.obs_noise
     p.noise = n.active
     p.noise_pos, p.noise_att, p.noise_vel, p.noise_rates = n.position, n.attitude, n.velocity, n.rates
+    p.noise_acc = n.acceleration
     p.body_id = body_id
     p.nominal_mass = mass
     p.nominal_inertia = wp.vec3(*inertia)

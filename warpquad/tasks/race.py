@@ -49,6 +49,7 @@ from warpquad.gates import (
     to_body_frame,
 )
 from warpquad.math import in_box, potential, quat_from_euler_wxyz
+from warpquad.randomize import RandomizeParams
 from warpquad.sim import Shard
 from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, GATE_METRICS, Stat, Term, record_lap, reward_metrics
 from warpquad.tasks.quad import (
@@ -97,6 +98,9 @@ class RaceParams:
     obs_gate_orientation: bool
     obs_gate_frame: bool
     obs_body_velocity: bool
+    obs_acceleration: bool
+    obs_last_action: bool
+    gravity: float  # m/s^2, for the accelerometer
 
 
 @wp.struct
@@ -110,6 +114,7 @@ class RaceBuffers:
     episode_gates: wp.array(dtype=int)  # gates of the last finished episode (survives the reset)
     gate_offset: wp.array2d(dtype=wp.vec3)  # num_envs x max gates displacement (read if pos_noise > 0)
     prev_pos: wp.array(dtype=wp.vec3)  # plane gates: position at the last segment test
+    prev_vel: wp.array(dtype=wp.vec3)  # obs_acceleration: world velocity at the last observation
     gate_event: wp.array(dtype=int)  # plane gates: GATE_PASS | GATE_CRASH of this env step so far
     level_stats: wp.array(dtype=float)  # the shard's per-level episode and success counters (not per env)
 
@@ -239,6 +244,11 @@ def race_spawn(
         rb.gate_event[worldid] = 0
     target_pos = race_gate(worldid, r, rb, track, target)
     spawn_tail(worldid, pos, quat, r.max_lin_vel, r.max_ang_vel, target_pos, state, env, qb)
+    if r.obs_acceleration:  # the first reading: at rest in the spawn's motion (specific force -g)
+        rb.prev_vel[worldid] = wp.vec3(env.qvel[worldid, 0], env.qvel[worldid, 1], env.qvel[worldid, 2])
+    if r.obs_last_action:
+        for i in range(4):
+            env.action[worldid, i] = 0.0
 
 
 @wp.func
@@ -272,6 +282,16 @@ def observe_gate_corners(
 
 
 @wp.func
+def accelerometer_noise(worldid: int, p: RandomizeParams, rng: wp.array(dtype=wp.uint32)) -> wp.vec3:
+    if p.noise_acc == 0.0:  # no draws: runs without it repeat
+        return wp.vec3(0.0)
+    state = rng[worldid]
+    n = p.noise_acc * wp.vec3(wp.randn(state), wp.randn(state), wp.randn(state))
+    rng[worldid] = state
+    return n
+
+
+@wp.func
 def race_observation(
     worldid: int,
     r: RaceParams,
@@ -283,7 +303,8 @@ def race_observation(
     this order: the gate after the target (obs_next_next_gate), the target's quaternion w,x,y,z
     (obs_gate_orientation), the body-frame corners of the target's opening and, with
     obs_next_next_gate, of the next gate's (obs_gate_frame), the body-frame linear velocity
-    (obs_body_velocity). obs_relative_gate makes the gate slots gate - position. The gate after an
+    (obs_body_velocity), the accelerometer (obs_acceleration), the step's action
+    (obs_last_action). obs_relative_gate makes the gate slots gate - position. The gate after an
     open course's last gate is that gate again."""
     state_observation(worldid, env, qb)
     pos = body_position(worldid, env)
@@ -309,8 +330,9 @@ def race_observation(
         for i in range(4):
             env.obs[worldid, col + i] = gq[i]
         col += 4
-    if r.obs_gate_frame or r.obs_body_velocity:
+    if r.obs_gate_frame or r.obs_body_velocity or r.obs_acceleration:
         quat = wp.vec4(env.qpos[worldid, 3], env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6])
+        vel = wp.vec3(env.qvel[worldid, 0], env.qvel[worldid, 1], env.qvel[worldid, 2])
         if r.obs_gate_frame:
             observe_gate_corners(worldid, col, track, target, pos, quat, r, env, rb)
             col += 12
@@ -318,8 +340,16 @@ def race_observation(
                 observe_gate_corners(worldid, col, track, after, pos, quat, r, env, rb)
                 col += 12
         if r.obs_body_velocity:
-            vel = wp.vec3(env.qvel[worldid, 0], env.qvel[worldid, 1], env.qvel[worldid, 2])
             write_vec3(env.obs, worldid, col, to_body_frame(quat, vel))
+            col += 3
+        if r.obs_acceleration:
+            force = (vel - rb.prev_vel[worldid]) / r.step_dt + wp.vec3(0.0, 0.0, r.gravity)
+            rb.prev_vel[worldid] = vel
+            write_vec3(env.obs, worldid, col, to_body_frame(quat, force) + accelerometer_noise(worldid, qb.dr, env.rng))
+            col += 3
+    if r.obs_last_action:
+        for i in range(4):
+            env.obs[worldid, col + i] = env.action[worldid, i]
 
 
 @wp.kernel
@@ -384,6 +414,8 @@ class RaceView(QuadView):
     gate_offset: torch.Tensor
     """Per-env gate displacement (num_envs x max gates x 3, m); zero unless race.gate_pos_noise > 0."""
     prev_pos: torch.Tensor
+    prev_vel: torch.Tensor
+    """World velocity at the last observation (obs_acceleration)."""
     """Plane gates: the position the next segment test starts from (num_envs x 3); write it with qpos."""
     gate_event: torch.Tensor
     """Plane gates: GATE_PASS | GATE_CRASH flags gathered over the current step's substeps."""
@@ -426,6 +458,7 @@ class RaceEnv(QuadEnv):
         self._episode_gates = wp.zeros(n, dtype=int)
         self._gate_offset = wp.zeros((n, self.max_gates), dtype=wp.vec3)
         self._prev_pos = wp.zeros(n, dtype=wp.vec3)
+        self._prev_vel = wp.zeros(n, dtype=wp.vec3)
         self._gate_event = wp.zeros(n, dtype=int)
 
     def _make_view(self, **task: torch.Tensor) -> RaceView:
@@ -437,6 +470,7 @@ class RaceEnv(QuadEnv):
             episode_gates=wp.to_torch(self._episode_gates),
             gate_offset=wp.to_torch(self._gate_offset),
             prev_pos=wp.to_torch(self._prev_pos),
+            prev_vel=wp.to_torch(self._prev_vel),
             gate_event=wp.to_torch(self._gate_event),
             **task,
         )
@@ -557,6 +591,9 @@ class RaceEnv(QuadEnv):
         r.obs_gate_orientation = rc.obs_gate_orientation
         r.obs_gate_frame = rc.obs_gate_frame
         r.obs_body_velocity = rc.obs_body_velocity
+        r.obs_acceleration = rc.obs_acceleration
+        r.obs_last_action = rc.obs_last_action
+        r.gravity = self.vehicle.gravity
         return r
 
     def race_buffers(self, s: Shard) -> RaceBuffers:
@@ -568,6 +605,7 @@ class RaceEnv(QuadEnv):
         b.episode_gates = s.view(self._episode_gates)
         b.gate_offset = s.view(self._gate_offset)
         b.prev_pos = s.view(self._prev_pos)
+        b.prev_vel = s.view(self._prev_vel)
         b.gate_event = s.view(self._gate_event)
         b.level_stats = self.curriculum.block(s.index)
         return b
