@@ -353,6 +353,38 @@ def test_curriculum_is_logged_by_the_trainer(tmp_path):
     assert scalar_tag("Curriculum/level_0_weight") == "Curriculum/level_0_weight"  # its own TensorBoard group
 
 
+def test_resume_continues_the_curriculum(tmp_path):
+    """A checkpoint keeps the curriculum's weights, window and iteration count; --resume restores
+    them (a resumed run would otherwise restart from uniform weights)."""
+    cfg = load_task_config(
+        "race_random",
+        [
+            "num_envs=32",
+            "runner.num_steps_per_env=8",
+            "runner.max_iterations=3",
+            "ppo.num_mini_batches=1",
+            "ppo.num_learning_epochs=1",
+            "race.curriculum_interval=2",
+            "race.generator=[{num_tracks: 2, seed: 0, loop: false, n_gates: [3, 3]}, {num_tracks: 2, seed: 5}]",
+        ],
+    )
+    t1 = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    t1.learn(2)
+    t1.env.curriculum.set_weights(np.array([0.8, 0.2]))  # as if progress had moved them
+    t1.env.curriculum._window[:] = [[5.0, 1.0], [7.0, 3.0]]
+    path = t1.save()
+    t2 = Trainer(cfg, "cpu", tmp_path / "run", resume_from=path, quiet=True)
+    c1, c2 = t1.env.curriculum, t2.env.curriculum
+    np.testing.assert_allclose(c2.weights, [0.8, 0.2])
+    np.testing.assert_allclose(c2.sampler.level_weight.numpy(), [0.8, 0.2])
+    np.testing.assert_allclose(c2._window, c1._window)
+    np.testing.assert_allclose(c2._previous, c1._previous)
+    assert c2._iterations == c1._iterations == 2
+    bad = Curriculum([0, 1, 2], 1, "progress", 1, 0.02)
+    with pytest.raises(ValueError, match="2 levels, this task 3"):
+        bad.load_state_dict(c1.state_dict())
+
+
 # -- configuration and the race_random task -----------------------------------------------------
 
 

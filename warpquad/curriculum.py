@@ -162,3 +162,23 @@ class Curriculum:
             raise ValueError(f"need {self.num_levels} non-negative weights with a positive sum, got {w}")
         self.weights = w / w.sum()
         self.sampler.level_weight.assign(self.weights.astype(np.float32))
+
+    def state_dict(self) -> dict:
+        """What a resumed run needs to go on sampling as this one would (checkpoints keep it)."""
+        return {
+            "weights": self.weights.tolist(),
+            "window": self._window.tolist(),
+            "previous": None if self._previous is None else self._previous.tolist(),
+            "iterations": self._iterations,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict()`'s weights, window and iteration count (same number of levels)."""
+        weights = np.asarray(state["weights"], dtype=np.float64)
+        if weights.shape != (self.num_levels,):
+            raise ValueError(f"the checkpoint's curriculum has {weights.size} levels, this task {self.num_levels}")
+        self.set_weights(weights)
+        self._window = np.asarray(state["window"], dtype=np.float64).reshape(self.num_levels, int(LEVEL_COLUMNS))
+        previous = state.get("previous")
+        self._previous = None if previous is None else np.asarray(previous, dtype=np.float64)
+        self._iterations = int(state["iterations"])

@@ -533,6 +533,14 @@ class RaceEnv(QuadEnv):
         """Called by the trainer after each PPO iteration: the curriculum's window and weights."""
         self.curriculum.end_iteration()
 
+    def state_dict(self) -> dict:
+        """The curriculum's state, which the trainer's checkpoints keep for `--resume`."""
+        return {"curriculum": self.curriculum.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        if "curriculum" in state:
+            self.curriculum.load_state_dict(state["curriculum"])
+
     # -- state -------------------------------------------------------------------------------
 
     @property

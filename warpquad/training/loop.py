@@ -133,6 +133,9 @@ class Trainer:
             self.wall_s = float(ckpt.get("wall_s", 0.0))
             self.history = list(ckpt.get("history", []))
             self.goal = ckpt.get("goal")
+            env_state = ckpt.get("env_state")
+            if env_state and hasattr(self.env, "load_state_dict"):
+                self.env.load_state_dict(env_state)
         elif init_from is not None:
             self._load(init_from, optimizer=False)
         if self.dist.is_main:
@@ -324,6 +327,8 @@ class Trainer:
             goal=self.goal,
             config=to_dict(self.cfg),
         )
+        if hasattr(self.env, "state_dict"):  # what the task adapts while it trains (the race curriculum)
+            state["env_state"] = self.env.state_dict()
         save_atomic(state, path)
         return path
 
