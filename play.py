@@ -3,6 +3,7 @@
 python play.py --checkpoint runs/hover/<run>/model_99.pt --rrd hover.rrd
 python play.py --checkpoint runs/hover/<run>/model_99.pt --export
 python play.py --checkpoint runs/race_circle/<run>/model_149.pt --episodes 100 --perturb all --json robust.json
+python play.py --checkpoint runs/race_circle/<run>/model_149.pt --episodes 0 --plot lap.png
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
     p.add_argument("--export", action="store_true", help="write TorchScript, ONNX and C99 policies into <run>/exported")
     p.add_argument("--json", default=None, help="also write the metrics to this JSON file")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="draw the rollout (top and side view) to this file")
     p.add_argument("--track", default=None, help="race tasks: fly this track instead (name or YAML file)")
     p.add_argument(
         "--episodes",
@@ -82,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         result = rollout(lp, args.steps, recorder)
         if recorder is not None:
             recorder.close()
+        if args.plot:
+            from warpquad.lapplot import plot_rollout
+
+            plot_rollout(args.plot, result, lp.env, lp.cfg.task)
         evaluation = {}
         perturb = args.perturb or ["nominal"]
         if "all" in perturb:

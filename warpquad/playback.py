@@ -47,6 +47,16 @@ class RolloutResult:
     gates_passed: int = 0
     laps: int = 0
     lap_times_s: list[float] = field(default_factory=list)
+    # Env 0's trajectory (quadcopter tasks): position (m) and speed (m/s) after the reset and after
+    # each step; the events below index into it.
+    positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    speeds: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    passes: list[tuple[int, int]] = field(default_factory=list)
+    """(index, gate) of each gate pass."""
+    crashes: list[int] = field(default_factory=list)
+    """Index of the last position before each crash."""
+    resets: list[int] = field(default_factory=list)
+    """Index of the first position of each episode after the first."""
 
 
 def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
@@ -63,6 +73,14 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
     lap_times: list[float] = []
     lap_start = 0
     d0 = False
+    quad = isinstance(env, QuadEnv)
+    positions: list[np.ndarray] = []
+    speeds: list[float] = []
+    passes: list[tuple[int, int]] = []
+    crashes: list[int] = []
+    resets: list[int] = []
+    if quad:
+        _track_point(env, positions, speeds)
     if recorder is not None and isinstance(env, QuadEnv):
         recorder.log_world_box(*env.world_box)
         if race:
@@ -71,6 +89,7 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
     with torch.inference_mode():
         for t in range(steps):
             prev_target = int(env.target_gate[0]) if race else 0
+            prev_passed = int(env.gates_passed[0]) if race else 0
             prev_pos = env.view.qpos[0, :3].cpu().numpy()  # a crash resets env 0: mark it where it was
             actions = lp.policy(obs)
             obs, rew, done, extras = env.step(actions)
@@ -88,9 +107,17 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
                 if new_pass and passed % env.num_gates == 0 and passed // env.num_gates > len(lap_times):
                     lap_times.append((t + 1 - lap_start) * env.step_dt)
                     lap_start = t + 1
+                if passed > prev_passed:  # at a pass that ends the episode, mark it where env 0 was
+                    passes.append((t if d0 else t + 1, prev_target))
                 if d0:
                     gates_total += passed
                     lap_start = t + 1
+            if quad:
+                _track_point(env, positions, speeds)
+                if crash0:
+                    crashes.append(t)
+                if d0:
+                    resets.append(t + 1)
             if recorder is not None:
                 _record(recorder, env, t, actions[0], float(rew[0]), d0)
     if race and not d0:
@@ -102,7 +129,18 @@ def rollout(lp: LoadedPolicy, steps: int, recorder=None) -> RolloutResult:
         gates_passed=gates_total,
         laps=len(lap_times),
         lap_times_s=lap_times,
+        positions=np.array(positions).reshape(-1, 3),
+        speeds=np.array(speeds),
+        passes=passes,
+        crashes=crashes,
+        resets=resets,
     )
+
+
+def _track_point(env: QuadEnv, positions: list[np.ndarray], speeds: list[float]) -> None:
+    """Append env 0's position and speed."""
+    positions.append(env.view.qpos[0, :3].cpu().numpy().astype(np.float64))
+    speeds.append(float(np.linalg.norm(env.view.qvel[0, :3].cpu().numpy())))
 
 
 def _record(recorder, env: WarpEnv, t: int, action: torch.Tensor, reward: float, done: bool) -> None:
