@@ -20,12 +20,8 @@ race:
   # ~1.6 m from gate 0 for the whole 24 s rollout (as reported, seeds 0 and 1); with it (seed 0,
   # BENCHMARKS.md) the final checkpoint flies 54 gates in 24 s from the start pose.
   start_pose_prob: 0.2
-  # What a memoryless policy needs to tell a heavy or weak vehicle from a nominal one: the
-  # accelerometer (specific force over the last step) beside the command that caused it.
-  # Without them (seed 0) it kept 58% / 40% / 66% of its nominal gates at mass +20% / -20% /
-  # thrust -15% (BENCHMARKS.md).
-  obs_acceleration: true
-  obs_last_action: true
+  # race.obs_acceleration and race.obs_last_action (the accelerometer beside the command that
+  # caused it) were tried and did not help the vehicle sets (seed 0, BENCHMARKS.md): off.
 controller:
   motor_dynamics: true         # cf2 motor_tau 0.03 s, scaled per env below
 randomize:
@@ -39,7 +35,7 @@ randomize:
   com_offset: 0.002            # m per axis (the arm is 0.04 m)
   action_delay: [0, 2]         # policy steps: 0-40 ms
   rate_bias: 0.05              # rad/s per axis
-  obs_noise: {position: 0.02, attitude: 0.01, velocity: 0.1, rates: 0.1, acceleration: 0.3}
+  obs_noise: {position: 0.02, attitude: 0.01, velocity: 0.1, rates: 0.1}
 reward:
   progress: 1.0
   orientation: -0.2
