@@ -48,8 +48,9 @@ def test_hover_reward_hand_computed():
     np.testing.assert_array_equal(v.done.numpy(), [0, 1, 1])
     np.testing.assert_array_equal(v.time_out.numpy(), [0, 0, 0])
     assert v.potential[0] == pytest.approx(-0.5) and v.episode_length[0] == 6
-    # Env 0's running per-term sums; envs 1 and 2 were reset (their sums start again at 0).
-    np.testing.assert_allclose(v.term_sum[0].numpy(), [progress0, orientation0, 0.0, 0.1, 0.0], atol=1e-6)
+    # Env 0's running per-term sums (progress, orientation, crash, alive, gate, body rate); envs 1 and 2
+    # were reset (their sums start again at 0).
+    np.testing.assert_allclose(v.term_sum[0].numpy(), [progress0, orientation0, 0.0, 0.1, 0.0, 0.0], atol=1e-6)
     assert not v.term_sum[1:].any()
     s = env.episode_stats()
     assert s["episodes"] == 2 and s["crash_rate"] == 1.0 and s["nan_resets"] == 1

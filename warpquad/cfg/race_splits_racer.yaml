@@ -41,6 +41,7 @@ ppo:
   num_mini_batches: 16
   entropy_coef: 0.005
 policy:
+  distribution: beta           # as race_circle: the deterministic policy flies what training saw
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]
   init_std: 1.0
