@@ -3,7 +3,8 @@
 # (a pass is a forward crossing of the opening, tested on every physics substep; the frames are
 # crashes). The policy sees the next two gates' corners in its body frame (as Swift does) and its
 # body-frame velocity. Progress along the course is the main reward, as in the recipe; the
-# attitude penalty is off: a racer has to bank and yaw round the course.
+# attitude penalty is off: a racer has to bank and yaw round the course. Seed 0's final
+# checkpoint laps in 5.20-5.22 s (5.42 s from the start pose, 100/100 perturbed starts; BENCHMARKS.md).
 task: race
 num_envs: 4096
 seed: 0
