@@ -414,9 +414,9 @@ class RaceView(QuadView):
     gate_offset: torch.Tensor
     """Per-env gate displacement (num_envs x max gates x 3, m); zero unless race.gate_pos_noise > 0."""
     prev_pos: torch.Tensor
+    """Plane gates: the position the next segment test starts from (num_envs x 3); write it with qpos."""
     prev_vel: torch.Tensor
     """World velocity at the last observation (obs_acceleration)."""
-    """Plane gates: the position the next segment test starts from (num_envs x 3); write it with qpos."""
     gate_event: torch.Tensor
     """Plane gates: GATE_PASS | GATE_CRASH flags gathered over the current step's substeps."""
 
