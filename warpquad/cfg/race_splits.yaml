@@ -21,7 +21,10 @@ reward:
   progress: 1.0
   orientation: -0.2
   crash: -5.0
-  alive: 0.1
+  # The recipe's +0.1 per step makes hovering short of a 10 m leg a safe optimum: seed 1 stalled
+  # at ~1 gate per episode and crashed in its 24 s rollout. Without it seed 1's final checkpoint
+  # flies 14 gates in 24 s, no crash (BENCHMARKS.md).
+  alive: 0.0
   gate_bonus: 5.0             # on passing the target gate
 ppo:
   learning_rate: 1.0e-3

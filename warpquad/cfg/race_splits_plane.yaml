@@ -27,7 +27,7 @@ reward:
   progress: 1.0
   orientation: -0.2
   crash: -5.0
-  alive: 0.1
+  alive: 0.0                  # as race_splits: +0.1 per step made hovering short of a leg the optimum
   gate_bonus: 5.0             # on passing the target gate
 ppo:
   learning_rate: 1.0e-3
