@@ -58,6 +58,7 @@ ppo:
   num_mini_batches: 16         # as race_circle: enough gradient steps to leave the hover optimum
   entropy_coef: 0.005
 policy:
+  distribution: beta           # as the other race tasks: the deterministic policy flies what training saw
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]
   init_std: 1.0
