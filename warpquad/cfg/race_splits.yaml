@@ -14,8 +14,8 @@ race:
   gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
   # A fifth of the resets take off from the track's start pose, the pose a race and play.py begin
-  # with (seed 0, BENCHMARKS.md: the final checkpoint flies 11 gates in 24 s from it, no crash; the
-  # issue report had 8 gates and a crash without it).
+  # with (the issue report had 8 gates and a crash in the 24 s start-pose rollout without it; with it
+  # and no alive bonus seeds 0/1/2 fly 14/14/15 gates, no crash: BENCHMARKS.md).
   start_pose_prob: 0.2
 reward:
   progress: 1.0

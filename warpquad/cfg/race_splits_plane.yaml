@@ -15,8 +15,7 @@ race:
   gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
   # A fifth of the resets take off from the track's start pose, the pose a race and play.py begin
-  # with (seed 0, BENCHMARKS.md: the final checkpoint flies 11 gates in 24 s from it, no crash; the
-  # issue report had 8 gates and a crash without it).
+  # with (as race_splits).
   start_pose_prob: 0.2
   gate_mode: plane
   gate_border: 0.1
