@@ -12,7 +12,6 @@ termination:
   episode_length_s: 8.0        # 400 steps; the world box comes from the track
 race:
   track: circle
-  gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
   # A fifth of the resets take off from the track's start pose (0.2 m up, 1.3 m below gate 0), the
   # pose a race and play.py begin with. Without it the final checkpoint of a default run held

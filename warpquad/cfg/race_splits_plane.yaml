@@ -12,7 +12,6 @@ termination:
   episode_length_s: 8.0        # 400 steps; the world box comes from the track
 race:
   track: split_s
-  gate_radius: 0.5             # not given by the recipe; 0.3 m learned far slower (issue probe)
   start_gate: random
   # A fifth of the resets take off from the track's start pose, the pose a race and play.py begin
   # with (as race_splits).
