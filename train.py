@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         from warpquad.config import apply_overrides, config_from_dict, load_task_config, to_dict
+        from warpquad.distributed import shutdown_process_group
         from warpquad.training import Trainer, checkpoint_config, latest_checkpoint, load_checkpoint, new_run_dir
 
         device = pick_device(args.device)
@@ -80,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
             ranks = f" x {trainer.dist.world_size} ranks" if trainer.dist.enabled else ""
             print(f"run directory: {run_dir}  (device {trainer.device}, {cfg.num_envs} envs{ranks})", flush=True)
         summary = trainer.learn()
+        shutdown_process_group()
     except Exception as e:  # noqa: BLE001 - every error ends as one clear line
         return fail(e)
     if not main_rank:

@@ -84,6 +84,16 @@ def init_cpu_process_group(info: DistInfo) -> None:
         dist.init_process_group(backend="gloo", rank=info.rank, world_size=info.world_size)
 
 
+def shutdown_process_group() -> None:
+    """Wait for every rank, then tear the process group down before the interpreter exits (a rank
+    that left with its gloo group alive was once aborted, SIGABRT, at exit in CI)."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized():
+        dist.barrier()
+        dist.destroy_process_group()
+
+
 def all_reduce_stats(stats: torch.Tensor, best_column: int) -> None:
     """Sum the ranks' episode statistics in place (the best-lap column takes the minimum)."""
     import torch.distributed as dist
