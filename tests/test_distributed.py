@@ -54,6 +54,7 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
 
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     from warpquad.config import load_task_config
+    from warpquad.distributed import shutdown_process_group
     from warpquad.training import Trainer
 
     cfg = load_task_config("hover", ["runner.max_iterations=2", "runner.num_steps_per_env=8"], num_envs=32, seed=7)
@@ -63,7 +64,7 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
     params = torch.cat([p.detach().flatten() for p in tr.alg.actor.parameters()])
     # NumPy copies: torch tensors would travel as shared-memory handles that die with this process.
     queue.put((rank, first_obs.numpy(), params.numpy(), summary["env_steps"], tr.runner.is_distributed))
-    torch.distributed.destroy_process_group()
+    shutdown_process_group()
 
 
 @pytest.mark.slow
