@@ -49,7 +49,8 @@ reward:
   progress: 1.0
   orientation: -0.2
   crash: -5.0
-  alive: 0.1
+  alive: 0.0                   # as race_splits: on split_s-scale legs a +0.1 alive bonus made holding
+                               # short of a gate worth more than passing it (BENCHMARKS.md)
   gate_bonus: 5.0
 ppo:
   learning_rate: 1.0e-3
