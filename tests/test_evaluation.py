@@ -61,3 +61,23 @@ def test_episode_outcomes_are_counted_one_per_env():
     fall = run_episodes(env, lambda obs: torch.tensor([[-1.0, 0.0, 0.0, 0.0]]).expand(32, 4))
     assert fall["crash_rate"] == 1.0 and fall["success_rate"] == 0.0
     assert fall["max_speed_m_s"] > hold["max_speed_m_s"]
+
+
+def test_race_crashes_are_counted_by_start_gate():
+    """A policy that dives (full-down thrust) from start gates 0-3 and holds elsewhere: those
+    gates' episodes all crash, the others none, and the overall rate is their weighted mean."""
+    env = warpquad.make_env("race_circle", num_envs=64, device="cpu", termination__episode_length_s=1.0)
+    start: list[torch.Tensor] = []
+
+    def policy(obs):
+        if not start:
+            start.append(env.target_gate.long().clone())  # the first call sees the reset's spawns
+        dive = (start[0] < 4).float()
+        return torch.stack([-dive, *[torch.zeros(64)] * 3], dim=1)
+
+    ev = run_episodes(env, policy)
+    counts = torch.bincount(start[0], minlength=8)
+    by_gate = ev["crash_rate_by_start_gate"]
+    assert set(by_gate) == {g for g in range(8) if counts[g] > 0}
+    assert all(by_gate[g] == (1.0 if g < 4 else 0.0) for g in by_gate), by_gate
+    assert ev["crash_rate"] == pytest.approx(float(counts[:4].sum()) / 64)
