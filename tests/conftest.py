@@ -20,3 +20,20 @@ def cf2():
     from warpquad.vehicle import load_vehicle
 
     return load_vehicle("cf2")
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--full",
+        action="store_true",
+        help="run the tests marked full: uncut default training runs (~35 min on 2 CPU cores)",
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--full"):
+        return
+    skip = pytest.mark.skip(reason="an uncut default training run: run with --full")
+    for item in items:
+        if "full" in item.keywords:
+            item.add_marker(skip)

@@ -12,7 +12,12 @@ from warpquad.training import CheckpointError, Trainer, latest_checkpoint, load_
 from warpquad.training.loop import EPISODE_COUNTERS
 from warpquad.training.report import log_scalars, progress_line
 
+from .racing import play_race_checkpoint
+
 TINY = ["num_envs=16", "runner.num_steps_per_env=8"]
+# race_circle iterations in CI: the fewest at which all of seeds 0-2 met the start-pose bar with
+# a margin (BENCHMARKS.md), of the default 150.
+RACE_CI_ITERATIONS = 100
 
 
 @pytest.mark.slow
@@ -73,23 +78,20 @@ def test_resume_continues_and_init_from_checks_shapes(tmp_path):
 
 
 @pytest.mark.slow
-def test_race_circle_learns_to_pass_gates(tmp_path):
-    """Stage 3: from ~0 gates (random policy) to >= 1 gate per 8 s episode on the circle track."""
-    cfg = load_task_config(
-        "race_circle",
-        [
-            "runner.max_iterations=60",
-            "runner.stop_at_goal=true",
-            "runner.goal_gates_passed=1.0",
-            "runner.goal_crash_rate=null",
-        ],
-    )
+def test_race_circle_flies_the_track_from_the_start_pose(tmp_path):
+    """Stage 3 and the racing issue's bar, on the default race_circle config cut to a CI budget
+    (RACE_CI_ITERATIONS of its 150 iterations). The last checkpoint, played as a user plays it
+    (`play.py --steps 1200 --episodes 100`), flies >= 21 gates in 24 s from the track's start pose
+    without a crash and crashes in <= 5% of 100 deterministic random-start episodes.
+    `pytest -m full` checks the uncut default runs (tests/test_acceptance.py)."""
+    cfg = load_task_config("race_circle", [f"runner.max_iterations={RACE_CI_ITERATIONS}"])
     trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
-    summary = trainer.learn()
+    trainer.learn()
     gates = [h["gates_passed_mean"] for h in trainer.history]
-    assert max(gates[:3]) < 0.5, gates
-    assert summary["goal"] is not None, gates
-    assert "gates_passed_mean" in summary["final_metrics"]
+    assert max(gates[:3]) < 0.5, f"an untrained policy must pass no gates: {gates[:3]}"
+    played = play_race_checkpoint(latest_checkpoint(tmp_path / "run"), tmp_path / "play.json")
+    assert played["gates_passed"] >= 21 and not played["crashed"], (played, gates[-10:])
+    assert played["evaluation"]["nominal"]["crash_rate"] <= 0.05, played
 
 
 def test_collect_then_update_advance_rollout_and_policy(tmp_path):
