@@ -8,6 +8,9 @@ the domain randomisation of race_circle_dr (everything on, and each part alone).
     python bench/options_cost.py --device cpu --num-envs 4096
     python bench/options_cost.py --device cuda --num-envs 4096 65536 --json out.jsonl
     python bench/options_cost.py --variant "plane=race.gate_mode=plane" --variant "dr=@race_circle_dr"
+    python bench/options_cost.py --task race_random --tracks 1 4 1024 4096
+                            # many tracks: race_random on the circle alone (T = 1), then its
+                            # generator levels scaled to T tracks in all
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import statistics
 import time
 
 import torch
+import yaml
 
 import warpquad
 from warpquad.config import load_task_config, read_yaml, resolve_task_path
@@ -44,6 +48,22 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
     if rest == "@race_circle_dr":
         return label, dr_overrides()
     return label, [o for o in rest.split(",") if o]
+
+
+def track_variants(task: str, counts: list[int]) -> list[tuple[str, list[str]]]:
+    """The task's generator levels scaled to T tracks in all (T = 1: the circle track alone)."""
+    levels = read_yaml(resolve_task_path(task)).get("race", {}).get("generator", [])
+    if not levels:
+        raise SystemExit(f"--tracks needs a task with race.generator levels ('{task}' has none)")
+    out = []
+    for t in counts:
+        if t == 1:
+            out.append(("T=1 (circle)", ["race.generator=[]", "race.track=circle"]))
+            continue
+        scaled = [{**lv, "num_tracks": max(1, t // len(levels))} for lv in levels]
+        total = sum(lv["num_tracks"] for lv in scaled)
+        out.append((f"T={total}", ["race.generator=" + yaml.safe_dump(scaled, default_flow_style=True).strip()]))
+    return out
 
 
 def run(task: str, device: str, num_envs: int, variants: list[tuple[str, list[str]]], iters: int, repeats: int):
@@ -78,12 +98,15 @@ def main() -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--num-envs", type=int, nargs="+", default=[4096])
     p.add_argument("--variant", action="append", default=None, help="label=key=value,... (repeatable); first: 'off'")
+    p.add_argument("--tracks", type=int, nargs="+", default=None, help="compare T tracks in all (first: baseline)")
     p.add_argument("--iters", type=int, default=20)
     p.add_argument("--repeats", type=int, default=15)
     p.add_argument("--json", default=None)
     args = p.parse_args()
     variants = [("off", [])]
-    if args.variant:
+    if args.tracks:
+        variants = track_variants(args.task, args.tracks)
+    elif args.variant:
         variants += [parse_variant(v) for v in args.variant]
     else:
         variants += [("dr (race_circle_dr)", dr_overrides())] + [(k, v) for k, v in DR_PARTS.items()]
