@@ -63,9 +63,10 @@ def test_episode_outcomes_are_counted_one_per_env():
     assert fall["max_speed_m_s"] > hold["max_speed_m_s"]
 
 
-def test_race_crashes_are_counted_by_start_gate():
-    """A policy that dives (full-down thrust) from start gates 0-3 and holds elsewhere: those
-    gates' episodes all crash, the others none, and the overall rate is their weighted mean."""
+def test_race_crashes_are_counted_by_first_gate():
+    """A policy that dives (full-down thrust) when its first target is gate 0-3 and holds
+    otherwise: those gates' episodes all crash, the others none, and the overall rate is their
+    weighted mean."""
     env = warpquad.make_env("race_circle", num_envs=64, device="cpu", termination__episode_length_s=1.0)
     start: list[torch.Tensor] = []
 
@@ -77,7 +78,7 @@ def test_race_crashes_are_counted_by_start_gate():
 
     ev = run_episodes(env, policy)
     counts = torch.bincount(start[0], minlength=8)
-    by_gate = ev["crash_rate_by_start_gate"]
+    by_gate = ev["crash_rate_by_first_gate"]
     assert set(by_gate) == {g for g in range(8) if counts[g] > 0}
     assert all(by_gate[g] == (1.0 if g < 4 else 0.0) for g in by_gate), by_gate
     assert ev["crash_rate"] == pytest.approx(float(counts[:4].sum()) / 64)

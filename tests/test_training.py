@@ -84,7 +84,7 @@ def test_race_circle_flies_the_track_from_the_start_pose(tmp_path):
     (RACE_CI_ITERATIONS of its 150 iterations). The last checkpoint, played as a user plays it
     (`play.py --steps 1200 --episodes 100`), flies >= 21 gates in 24 s from the track's start pose
     without a crash and crashes in <= 5% of 100 deterministic random-start episodes.
-    `pytest -m full` checks the uncut default runs (tests/test_acceptance.py)."""
+    `pytest --full -m full` checks the uncut default runs (tests/test_acceptance.py)."""
     cfg = load_task_config("race_circle", [f"runner.max_iterations={RACE_CI_ITERATIONS}"])
     trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
     trainer.learn()

@@ -110,7 +110,7 @@ def run_episodes(env, policy) -> dict:
     race = isinstance(env, RaceEnv)
     obs, _ = env.reset()
     env.episode_stats(clear=True)
-    start_gate = env.target_gate.long().clone() if race else None
+    first_gate = env.target_gate.long().clone() if race else None  # a random start spawns at the gate before
     finished = torch.zeros(n, dtype=torch.bool, device=dev)
     crashed = torch.zeros(n, dtype=torch.bool, device=dev)
     gates = torch.zeros(n, dtype=torch.int64, device=dev)
@@ -157,16 +157,16 @@ def run_episodes(env, policy) -> dict:
             "lap_time_best_s": float(laps_all.min()) if laps_all.numel() else None,
             "lap_time_mean_s": float(laps_all.mean()) if laps_all.numel() else None,
             "lap_times_s": [round(float(x), 3) for x in laps_all[:20]],
-            # Where the crashes start: one deterministic failure often owns a single start gate.
-            "crash_rate_by_start_gate": _rate_by_start(start_gate, crashed),
+            # Where the crashes start: one deterministic failure often owns a single start.
+            "crash_rate_by_first_gate": _rate_by_first_gate(first_gate, crashed),
         }
     else:
         out["success_rate"] = float((~crashed).float().mean())
     return out
 
 
-def _rate_by_start(start_gate: torch.Tensor, crashed: torch.Tensor) -> dict[int, float]:
-    """Crash rate of the episodes started at each gate (only the gates some episode started at)."""
-    starts = torch.bincount(start_gate)
-    crashes = torch.bincount(start_gate[crashed], minlength=starts.numel())
+def _rate_by_first_gate(first_gate: torch.Tensor, crashed: torch.Tensor) -> dict[int, float]:
+    """Crash rate of the episodes by the gate each first flew to (only gates some episode did)."""
+    starts = torch.bincount(first_gate)
+    crashes = torch.bincount(first_gate[crashed], minlength=starts.numel())
     return {g: round(float(crashes[g] / starts[g]), 3) for g in range(starts.numel()) if int(starts[g]) > 0}
