@@ -11,7 +11,9 @@
 #                                        # --episodes 100 --perturb all
 #   RUNS="race_splits:0 race_splits_racer:0:reward.body_rate=-0.01,runner.max_iterations=800" \
 #     bash bench/gpu_suite.sh runs       # as seeds, for any list of task:seed[:overrides] (EVAL=0: train
-#                                        # only; TRAIN_S: the seconds before a run is interrupted)
+#                                        # only; TRAIN_S: the seconds before a run is interrupted;
+#                                        # RUNDIR, RESUME=1: continue the runs of an earlier call;
+#                                        # KEEP="399 599": checkpoints packed into $OUT/runs.tgz)
 set -uo pipefail
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
@@ -57,9 +59,11 @@ runs|seeds)
     done
   fi
   export OMP_NUM_THREADS=1  # many processes on 16 cores
+  RUNDIR=${RUNDIR:-$OUT/runs}  # RUNDIR outside $OUT (e.g. /tmp/wq_runs) outlives the call on a warm machine
   k=0
   # All runs at once (launch-bound processes share the GPU well); a run still going after
   # TRAIN_S seconds is interrupted (SIGINT: it saves its checkpoint) so that the evaluations fit.
+  # RESUME=1: a run whose directory exists in RUNDIR continues from its last checkpoint.
   for r in $RUNS; do  # task:seed[:key=value,key=value]: the run's name is task_s<seed>[_<k>]
     IFS=: read -r task seed sets <<< "$r"
     name=${task}_s$seed args=()
@@ -69,14 +73,30 @@ runs|seeds)
       for o in "${kv[@]}"; do args+=(--set "$o"); done
     fi
     echo "$name: $task seed $seed ${args[*]}" >> "$OUT/runs.txt"
-    timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device "${DEVICE:-cuda}" --seed "$seed" "${args[@]}" ${SMOKE:+--max-iterations 1 --num-envs 64} \
-      --log-dir "$OUT/runs/$name" > "$OUT/train_$name.txt" 2>&1 &
+    prev=$(ls -d "$RUNDIR/$name"/*/*/ 2>/dev/null | tail -1)
+    if [[ -n ${RESUME:-} && -n $prev ]]; then
+      timeout -s INT "${TRAIN_S:-430}" python3 train.py --resume "$prev" --device "${DEVICE:-cuda}" \
+        >> "$RUNDIR/train_$name.txt" 2>&1 &
+    else
+      mkdir -p "$RUNDIR"
+      timeout -s INT "${TRAIN_S:-430}" python3 train.py --task "$task" --device "${DEVICE:-cuda}" --seed "$seed" "${args[@]}" ${SMOKE:+--max-iterations 1 --num-envs 64} \
+        --log-dir "$RUNDIR/$name" > "$RUNDIR/train_$name.txt" 2>&1 &
+    fi
   done
   wait
+  # $OUT returns at most 8 files of <= 16 MiB: one tarball per task of its logs, summaries, curves
+  # and checkpoints (the last of each run and those at the iterations in KEEP, e.g. "399 599").
+  for task in $(cd "$RUNDIR" && ls -d */*/ | cut -d/ -f2 | sort -u); do
+    (cd "$RUNDIR" && { ls train_"$task"_s*.txt; for d in "$task"_s*/"$task"/*/; do
+        ls "$d"summary.json "$d"curves.png "$d"config.yaml 2>/dev/null; ls -v "$d"model_*.pt | tail -1
+        for i in ${KEEP:-}; do ls "$d"model_"$i".pt 2>/dev/null; done
+      done; } | sort -u | tar czf "$OUT/runs_$task.tgz" -T -)
+  done
+  grep -h -E "^done:|interrupted" "$RUNDIR"/train_*.txt | cut -c1-200
   [[ ${EVAL:-1} == 0 ]] && exit 0  # the checkpoints come back in $OUT: evaluate them elsewhere
   while read -r name _; do
     name=${name%:}
-    run=$(ls -d "$OUT/runs/$name"/*/*/ | tail -1)
+    run=$(ls -d "$RUNDIR/$name"/*/*/ | tail -1)
     last=$(ls -v "$run"model_*.pt | tail -1)
     python3 play.py --checkpoint "$last" --device "${DEVICE:-cuda}" --steps "${SMOKE:-1200}" --episodes "${SMOKE:-100}" --perturb "${PERTURB:-all}" \
       --json "$OUT/play_$name.json" > "$OUT/play_$name.txt" 2>&1 &
