@@ -75,7 +75,7 @@ runs|seeds)
     echo "$name: $task seed $seed ${args[*]}" >> "$OUT/runs.txt"
     prev=$(ls -d "$RUNDIR/$name"/*/*/ 2>/dev/null | tail -1)
     if [[ -n ${RESUME:-} && -n $prev ]]; then
-      timeout -s INT "${TRAIN_S:-430}" python3 train.py --resume "$prev" --device "${DEVICE:-cuda}" \
+      timeout -s INT "${TRAIN_S:-430}" python3 train.py --resume "$prev" --device "${DEVICE:-cuda}" "${args[@]}" \
         >> "$RUNDIR/train_$name.txt" 2>&1 &
     else
       mkdir -p "$RUNDIR"
