@@ -45,7 +45,10 @@ policy:
   obs_normalization: true     # metres of corners and m/s of velocity side by side
 runner:
   num_steps_per_env: 24
-  max_iterations: 400
+  # 600, not race_splits' 400: at 400 the final checkpoints of seeds 0-2 crashed in 0 / 1 / 18% of
+  # random-start episodes (seed 2 on the split-S dive after a slow start); run on to 600, all three
+  # crash in <= 0.5% of 400 and fly more gates (BENCHMARKS.md).
+  max_iterations: 600
   save_interval: 25
   goal_crash_rate: 0.05
   goal_gates_passed: 3.55
