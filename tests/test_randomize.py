@@ -256,3 +256,61 @@ def test_observation_noise_and_rate_bias():
 def test_bad_randomize_values_name_the_key(override, message):
     with pytest.raises(ConfigError, match=message):
         _env([override], n=4)
+
+
+def test_thrust_adaptation_learns_each_vehicle_and_holds_hover():
+    """With `controller.thrust_adaptation_tau` the hover action (1 g) holds a heavier, lighter or
+    weaker vehicle: each env's estimate converges to its thrust scale over its mass scale (the
+    hand-derived ratio of the specific force bought per commanded newton), and the vertical speed
+    stops changing. Without it the same action accelerates them by (ratio - 1) g."""
+    over = ["randomize.mass=[0.8, 1.2]", "randomize.thrust=[0.85, 1.1]", "randomize.motor_imbalance=0.0"]
+    fly = {}
+    for tau in (0.0, 0.1):
+        env = _env([*over, f"controller.thrust_adaptation_tau={tau}"], n=16)
+        v, b = env.view, env.vehicle.body_id
+        ratio = v.thrust_scale[:, 0].numpy() / (v.body_mass[:, b].numpy() / env.vehicle.mass)
+        assert ratio.min() < 0.85 and ratio.max() > 1.15  # the draws cover weak and strong vehicles
+        np.testing.assert_allclose(v.thrust_gain.numpy(), 1.0)  # every reset starts from nominal
+        # Level and at rest in the middle of the box, so that no env drifts out while it adapts.
+        v.qpos[:, :7] = torch.tensor([0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0])
+        v.qvel.zero_()
+        zero = torch.zeros(env.num_envs, 4)
+        vz = []
+        for _ in range(30):  # 0.6 s at 50 Hz
+            env.step(zero)
+            vz.append(v.qvel[:, 2].numpy().copy())
+        assert (v.episode_length.numpy() == 30).all()  # no env was reset on the way
+        fly[tau] = (np.array(vz), ratio, v.thrust_gain.numpy().copy())
+    vz, ratio, gain = fly[0.1]
+    np.testing.assert_allclose(gain, ratio, rtol=0.02)
+    accel = (vz[-1] - vz[-11]) / 0.2  # m/s^2 over the last 0.2 s
+    assert np.abs(accel).max() < 0.1
+    vz0, ratio0, gain0 = fly[0.0]
+    np.testing.assert_allclose(gain0, 1.0)  # off: never updated
+    accel0 = (vz0[-1] - vz0[-11]) / 0.2
+    np.testing.assert_allclose(accel0, (ratio0 - 1.0) * env.vehicle.gravity, atol=0.15)
+
+
+def test_randomized_fields_are_drawn_independently():
+    """Each field (and each axis) gets its own draw: across 2,048 vehicles the draws of mass,
+    inertia axes, thrust, motor tau, gain and drag axes are uncorrelated. (Draws made inside a
+    `wp.func` helper once reused one number for mass, inertia and thrust.)"""
+    d = _drawn(_env(WIDE, n=2048))
+    cols = {
+        "mass": d["mass"],
+        "inertia_x": d["inertia"][:, 0],
+        "inertia_y": d["inertia"][:, 1],
+        "inertia_z": d["inertia"][:, 2],
+        "thrust": d["thrust"].mean(axis=1),
+        "tau": d["tau"],
+        "kp": d["kp"],
+        "drag_x": d["drag"][:, 0],
+        "drag_y": d["drag"][:, 1],
+        "com_x": d["com"][:, 0],
+        "bias_x": d["bias"][:, 0],
+    }
+    names = list(cols)
+    corr = np.corrcoef(np.stack([cols[k] for k in names]))
+    off = np.abs(corr - np.eye(len(names)))
+    i, j = np.unravel_index(off.argmax(), off.shape)
+    assert off.max() < 0.1, f"{names[i]} and {names[j]} correlate: {corr[i, j]:.3f}"

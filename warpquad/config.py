@@ -64,6 +64,11 @@ class ControllerConfig:
     motor_dynamics: bool = False
     """Rotor speeds follow their commands with the vehicle's first-order `motor_tau` (and its
     `min_thrust`); False: ideal motors, thrust = command at once (the recipe)."""
+    thrust_adaptation_tau: float = 0.0
+    """Time constant (s) of the collective-thrust adaptation; 0: off (the recipe). On, the controller
+    estimates per env how much body-z specific force its thrust command buys (an IMU reading beside
+    its own command, as PX4's hover-thrust estimator does) and divides the command by that ratio,
+    so an action asks for the same acceleration on a heavier, lighter or weaker vehicle."""
 
     def __post_init__(self) -> None:
         _require(len(self.kp) == 3 and min(self.kp) > 0, "controller.kp", "needs 3 positive gains")
@@ -71,6 +76,7 @@ class ControllerConfig:
         _require(len(lo_hi) == 2 and 0 <= lo_hi[0] < lo_hi[1], "controller.f_des_g_range", "needs [low, high]")
         rl = self.rate_limit_rad_s
         _require(len(rl) == 3 and min(rl) > 0, "controller.rate_limit_rad_s", "needs 3 positive limits")
+        _require(self.thrust_adaptation_tau >= 0, "controller.thrust_adaptation_tau", "must be >= 0 (0: off)")
 
 
 @dataclass

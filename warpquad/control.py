@@ -65,6 +65,8 @@ class CtbrParams:
     has_drag: bool
     randomized: bool  # read the per-env thrust scales, tau and gain scales, drag, CoM offset, bias
     delayed: bool  # read the action through the per-env delay
+    adapt_thrust: bool  # divide the thrust command by the per-env estimate of its effect
+    adapt_rate: float  # physics_dt / thrust_adaptation_tau
 
 
 def ctbr_params(
@@ -94,6 +96,8 @@ def ctbr_params(
     p.has_drag = max(vehicle.drag) > 0.0
     p.randomized = randomized
     p.delayed = delayed
+    p.adapt_thrust = controller.thrust_adaptation_tau > 0.0
+    p.adapt_rate = physics_dt / controller.thrust_adaptation_tau if p.adapt_thrust else 0.0
     return p
 
 
@@ -165,6 +169,27 @@ def motor_speeds(worldid: int, p: CtbrParams, af: Airframe, cmd: wp.vec4) -> wp.
     return wp.cw_mul(s, s)
 
 
+@wp.func
+def thrust_gain_update(worldid: int, p: CtbrParams, af: Airframe, q: wp.vec4, v: wp.vec3) -> float:
+    """One substep of the thrust adaptation; returns the env's estimate of measured over commanded
+    specific force along body z.
+
+    The measurement is what an accelerometer reads: the velocity change over the last substep
+    plus gravity, projected on the body z axis (drag and attitude change within the substep bias
+    it slightly). It is compared with the specific force the controller commanded for that
+    substep on the nominal vehicle, and the ratio is low-passed (rate dt / tau), so motor lag and
+    manoeuvres average out while a heavier vehicle or weaker motors show within a few tau."""
+    k = af.thrust_gain[worldid]
+    cmd = af.prev_accel_cmd[worldid]
+    if cmd > 0.3 * p.gravity:  # near free fall the ratio says little (and at reset there is none)
+        a = (v - af.prev_vel[worldid]) / p.physics_dt + wp.vec3(0.0, 0.0, p.gravity)
+        f_z = wp.dot(a, quat_rotate_wxyz(q, wp.vec3(0.0, 0.0, 1.0)))
+        k = k + p.adapt_rate * (wp.clamp(f_z / cmd, 0.25, 4.0) - k)
+        af.thrust_gain[worldid] = k
+    af.prev_vel[worldid] = v
+    return wp.clamp(k, 0.5, 2.0)
+
+
 @wp.kernel
 def ctbr_controller(
     # Model:
@@ -197,11 +222,18 @@ def ctbr_controller(
         w = w + af.rate_bias[worldid]  # the rate loop flies on the biased gyro
         kp = kp * af.kp_scale[worldid]
     u = wp.cw_mul(kp, wp.vec3(c[1], c[2], c[3]) - w) + wp.cross(w, wp.cw_mul(p.inertia, w))
+    q = wp.vec4(qpos_in[worldid, 3], qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
+    thrust = c[0]
+    if p.adapt_thrust:
+        v_world = wp.vec3(qvel_in[worldid, 0], qvel_in[worldid, 1], qvel_in[worldid, 2])
+        thrust = thrust / thrust_gain_update(worldid, p, af, q, v_world)
 
-    cmd = mix(c[0], u, p.arm, p.yaw_coeff) / p.max_thrust
+    cmd = mix(thrust, u, p.arm, p.yaw_coeff) / p.max_thrust
     cmd = wp.vec4(
         wp.clamp(cmd[0], 0.0, 1.0), wp.clamp(cmd[1], 0.0, 1.0), wp.clamp(cmd[2], 0.0, 1.0), wp.clamp(cmd[3], 0.0, 1.0)
     )
+    if p.adapt_thrust:  # what the clipped command asks of the nominal vehicle, for the next substep
+        af.prev_accel_cmd[worldid] = (cmd[0] + cmd[1] + cmd[2] + cmd[3]) * p.max_thrust / p.mass
     motor_cmd_out[worldid, 0] = cmd[0]
     motor_cmd_out[worldid, 1] = cmd[1]
     motor_cmd_out[worldid, 2] = cmd[2]
@@ -213,7 +245,6 @@ def ctbr_controller(
     thrusts = frac * p.max_thrust
     if p.randomized:
         thrusts = wp.cw_mul(thrusts, af.thrust_scale[worldid])
-    q = wp.vec4(qpos_in[worldid, 3], qpos_in[worldid, 4], qpos_in[worldid, 5], qpos_in[worldid, 6])
     force_body = wp.vec3(0.0, 0.0, thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3])
     torque_body = motor_torque(thrusts, p.arm, p.yaw_coeff)
     if p.randomized:

@@ -69,6 +69,9 @@ class Airframe:
     com_offset: wp.array(dtype=wp.vec3)  # body frame, m
     rate_bias: wp.array(dtype=wp.vec3)  # rad/s
     motor_speed: wp.array(dtype=wp.vec4)  # normalized rotor speeds (motor dynamics)
+    thrust_gain: wp.array(dtype=float)  # thrust adaptation: measured / commanded specific force
+    prev_vel: wp.array(dtype=wp.vec3)  # thrust adaptation: world linear velocity at the last substep
+    prev_accel_cmd: wp.array(dtype=float)  # thrust adaptation: last substep's commanded specific force
     action_delay: wp.array(dtype=int)  # policy steps
     action_history: wp.array3d(dtype=float)  # (envs, slots, 4): action of episode step k in slot k % slots
     episode_length: wp.array(dtype=int)  # the env's counter (EnvBuffers.episode_length)
@@ -111,34 +114,37 @@ def hover_speed(mass: float, gravity: float, max_thrust: float) -> float:
 
 
 @wp.func
-def uniform(state: wp.uint32, r: wp.vec2) -> float:
-    return wp.randf(state, r[0], r[1])
-
-
-@wp.func
-def symmetric3(state: wp.uint32, half: float) -> wp.vec3:
-    return wp.vec3(wp.randf(state, -half, half), wp.randf(state, -half, half), wp.randf(state, -half, half))
-
-
-@wp.func
 def randomize_airframe(worldid: int, p: RandomizeParams, af: Airframe, rng_state: wp.uint32) -> wp.uint32:
     """Draw an env's vehicle for a new episode; returns the advanced RNG state.
+
+    Every draw is a `wp.randf` on this function's own `state`: a `wp.func` helper gets a copy of
+    the state, so draws inside one do not advance the caller's stream (an earlier version drew
+    mass, inertia and thrust from one number that way).
 
     The motors start at hover speed and the action history is not cleared: the controller reads
     slot k - delay only for k >= delay, and the zero action (hover thrust, no rates) before."""
     state = rng_state
     af.motor_speed[worldid] = wp.vec4(p.hover_speed)
+    # A new vehicle: the thrust adaptation starts from nominal and skips its first substep (no
+    # command yet to compare with).
+    af.thrust_gain[worldid] = 1.0
+    af.prev_accel_cmd[worldid] = 0.0
     if p.body:
-        m = p.nominal_mass * uniform(state, p.mass)
+        m = p.nominal_mass * wp.randf(state, p.mass[0], p.mass[1])
         j = wp.cw_mul(
-            p.nominal_inertia, wp.vec3(uniform(state, p.inertia), uniform(state, p.inertia), uniform(state, p.inertia))
+            p.nominal_inertia,
+            wp.vec3(
+                wp.randf(state, p.inertia[0], p.inertia[1]),
+                wp.randf(state, p.inertia[0], p.inertia[1]),
+                wp.randf(state, p.inertia[0], p.inertia[1]),
+            ),
         )
         af.body_mass[worldid, p.body_id] = m
         af.body_subtreemass[worldid, p.body_id] = m
         af.body_subtreemass[worldid, 0] = p.world_subtree_mass - p.nominal_mass + m
         af.body_inertia[worldid, p.body_id] = j
     if p.airframe:
-        k = uniform(state, p.thrust)
+        k = wp.randf(state, p.thrust[0], p.thrust[1])
         imb = p.motor_imbalance
         af.thrust_scale[worldid] = k * wp.vec4(
             1.0 + wp.randf(state, -imb, imb),
@@ -146,11 +152,15 @@ def randomize_airframe(worldid: int, p: RandomizeParams, af: Airframe, rng_state
             1.0 + wp.randf(state, -imb, imb),
             1.0 + wp.randf(state, -imb, imb),
         )
-        af.tau_scale[worldid] = uniform(state, p.motor_tau)
-        af.kp_scale[worldid] = uniform(state, p.kp)
-        af.drag[worldid] = wp.vec3(uniform(state, p.drag), uniform(state, p.drag), uniform(state, p.drag))
-        af.com_offset[worldid] = symmetric3(state, p.com_offset)
-        af.rate_bias[worldid] = symmetric3(state, p.rate_bias)
+        af.tau_scale[worldid] = wp.randf(state, p.motor_tau[0], p.motor_tau[1])
+        af.kp_scale[worldid] = wp.randf(state, p.kp[0], p.kp[1])
+        af.drag[worldid] = wp.vec3(
+            wp.randf(state, p.drag[0], p.drag[1]), wp.randf(state, p.drag[0], p.drag[1]), wp.randf(state, p.drag[0], p.drag[1])
+        )
+        c = p.com_offset
+        af.com_offset[worldid] = wp.vec3(wp.randf(state, -c, c), wp.randf(state, -c, c), wp.randf(state, -c, c))
+        r = p.rate_bias
+        af.rate_bias[worldid] = wp.vec3(wp.randf(state, -r, r), wp.randf(state, -r, r), wp.randf(state, -r, r))
     if p.delay_high > 0:
         af.action_delay[worldid] = wp.randi(state, p.delay_low, p.delay_high + 1)
     return state
@@ -212,6 +222,9 @@ class AirframeArrays:
         self.com_offset = wp.zeros(n, dtype=wp.vec3)
         self.rate_bias = wp.zeros(n, dtype=wp.vec3)
         self.motor_speed = wp.zeros(n, dtype=wp.vec4)
+        self.thrust_gain = wp.array(np.ones(n, np.float32), dtype=float)
+        self.prev_vel = wp.zeros(n, dtype=wp.vec3)
+        self.prev_accel_cmd = wp.zeros(n, dtype=float)
         self.action_delay = wp.zeros(n, dtype=int)
         self.action_history = wp.zeros((n, max(history, 1), 4), dtype=float)
         self.episode_length = episode_length
@@ -229,6 +242,9 @@ class AirframeArrays:
             "com_offset",
             "rate_bias",
             "motor_speed",
+            "thrust_gain",
+            "prev_vel",
+            "prev_accel_cmd",
             "action_delay",
             "action_history",
             "episode_length",

@@ -176,6 +176,8 @@ class QuadView(EnvView):
     """Normalized motor commands of the last substep (num_envs x 4)."""
     motor_speed: torch.Tensor
     """Normalized rotor speeds (motor dynamics; num_envs x 4)."""
+    thrust_gain: torch.Tensor
+    """Thrust adaptation: each env's estimate of measured / commanded body-z specific force."""
     thrust_scale: torch.Tensor
     """Per-motor thrust scale of each env's episode (num_envs x 4)."""
     tau_scale: torch.Tensor
@@ -259,6 +261,7 @@ class QuadEnv(WarpEnv):
             potential=wp.to_torch(self._potential),
             motor_commands=wp.to_torch(self._motor_cmd),
             motor_speed=wp.to_torch(af.motor_speed),
+            thrust_gain=wp.to_torch(af.thrust_gain),
             thrust_scale=wp.to_torch(af.thrust_scale),
             tau_scale=wp.to_torch(af.tau_scale),
             kp_scale=wp.to_torch(af.kp_scale),
