@@ -154,9 +154,8 @@ def randomize_airframe(worldid: int, p: RandomizeParams, af: Airframe, rng_state
         )
         af.tau_scale[worldid] = wp.randf(state, p.motor_tau[0], p.motor_tau[1])
         af.kp_scale[worldid] = wp.randf(state, p.kp[0], p.kp[1])
-        af.drag[worldid] = wp.vec3(
-            wp.randf(state, p.drag[0], p.drag[1]), wp.randf(state, p.drag[0], p.drag[1]), wp.randf(state, p.drag[0], p.drag[1])
-        )
+        d0, d1 = p.drag[0], p.drag[1]
+        af.drag[worldid] = wp.vec3(wp.randf(state, d0, d1), wp.randf(state, d0, d1), wp.randf(state, d0, d1))
         c = p.com_offset
         af.com_offset[worldid] = wp.vec3(wp.randf(state, -c, c), wp.randf(state, -c, c), wp.randf(state, -c, c))
         r = p.rate_bias
