@@ -20,8 +20,9 @@ race:
   # ~1.6 m from gate 0 for the whole 24 s rollout (as reported, seeds 0 and 1); with it (seed 0,
   # BENCHMARKS.md) the final checkpoint flies 54 gates in 24 s from the start pose.
   start_pose_prob: 0.2
-  # race.obs_acceleration and race.obs_last_action (the accelerometer beside the command that
-  # caused it) were tried and did not help the vehicle sets (seed 0, BENCHMARKS.md): off.
+  # The observation is race_circle's: with every field drawn on its own (BENCHMARKS.md) the
+  # memoryless policy keeps >= 90% of its gates on every robustness set without the accelerometer
+  # (race.obs_acceleration) or controller.thrust_adaptation_tau.
 controller:
   motor_dynamics: true         # cf2 motor_tau 0.03 s, scaled per env below
 randomize:
