@@ -30,7 +30,7 @@ from warpquad.evaluation import section_overrides
 DR_PARTS = {
     "motors": ["controller.motor_dynamics=true"],
     "body": ["randomize.mass=[0.75, 1.25]", "randomize.inertia=[0.8, 1.2]"],
-    "airframe": ["randomize.thrust=[0.8, 1.05]", "randomize.kp=[0.8, 1.2]", "randomize.drag=[0.0, 0.005]"],
+    "airframe": ["randomize.thrust=[0.85, 1.15]", "randomize.kp=[0.8, 1.2]", "randomize.drag=[0.0, 0.005]"],
     "delay": ["randomize.action_delay=[0, 2]"],
     "noise": ["randomize.obs_noise.position=0.02", "randomize.obs_noise.rates=0.1"],
 }

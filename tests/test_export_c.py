@@ -137,3 +137,15 @@ def test_race_layout_matches_num_obs():
         assert sum(len(g.components) for g in observation_layout(cfg)) == cfg.race.num_obs, values
     cfg = load_task_config("race_circle", ["race.obs_next_next_gate=true", "race.obs_gate_orientation=true"])
     assert [g.name for g in observation_layout(cfg)] == ["POS", "QUAT", "VEL", "RATE", "GATE", "NEXT_GATE", "GATE_QUAT"]
+
+
+def test_header_documents_thrust_adaptation(tmp_path):
+    """A policy trained with controller.thrust_adaptation_tau relies on the thrust division, so the
+    header says so (and defines the time constant); without it the header does not mention it."""
+    actor = nn.Sequential(nn.Linear(13, 4))
+    for tau, expected in ((0.0, False), (0.2, True)):
+        cfg = load_task_config("hover", [f"controller.thrust_adaptation_tau={tau}"])
+        export_c(actor, cfg, tmp_path, "x.pt")
+        header = (tmp_path / "warpquad_policy.h").read_text()
+        assert ("#define WARPQUAD_POLICY_THRUST_ADAPTATION_TAU_S 2.0" in header) == expected
+        assert ("Trained with thrust adaptation" in header) == expected

@@ -296,6 +296,15 @@ def _action_doc(cfg: TaskConfig) -> tuple[list[str], list[str]]:
             "The simulator replaces a non-finite action by 0 (mid-range thrust, zero rates).",
             f"{PREFIX}_THRUST(a0) and {PREFIX}_RATE(a, limit) below apply this scaling.",
         ]
+        if c.thrust_adaptation_tau > 0:  # the policy relies on it: firmware must divide the same way
+            doc += [
+                f"Trained with thrust adaptation (controller.thrust_adaptation_tau = {c.thrust_adaptation_tau:g} s):",
+                "the controller divided this thrust by its per-vehicle estimate k of measured over",
+                "commanded body-z specific force (the accelerometer's z over the thrust it asked of the",
+                f"nominal vehicle, low-passed with time constant {PREFIX}_THRUST_ADAPTATION_TAU_S; warpquad/",
+                "control.py: thrust_gain_update). Firmware should command THRUST(a0) / k in the same way,",
+                "e.g. from a hover-thrust estimate; without it a heavy or weak vehicle flies low.",
+            ]
         defs = [
             f"#define {PREFIX}_MASS_KG {_f(v.mass)}",
             f"#define {PREFIX}_GRAVITY_M_S2 {_f(v.gravity)}",
@@ -315,6 +324,10 @@ def _action_doc(cfg: TaskConfig) -> tuple[list[str], list[str]]:
             f"/* Body rate (rad/s) of action[1..3], e.g. {PREFIX}_RATE(action[1], {PREFIX}_RATE_LIMIT_ROLL). */",
             f"#define {PREFIX}_RATE(a, limit) ({PREFIX}_CLIP(a) * (limit))",
         ]
+        if c.thrust_adaptation_tau > 0:
+            defs[9:9] = [  # after the rate limits
+                f"#define {PREFIX}_THRUST_ADAPTATION_TAU_S {_f(c.thrust_adaptation_tau)}"
+            ]
         return doc, defs
     if isinstance(cfg, CartpoleTaskConfig):
         from warpquad.tasks.cartpole import CTRL_SCALE
