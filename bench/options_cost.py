@@ -33,6 +33,7 @@ DR_PARTS = {
     "airframe": ["randomize.thrust=[0.85, 1.15]", "randomize.kp=[0.8, 1.2]", "randomize.drag=[0.0, 0.005]"],
     "delay": ["randomize.action_delay=[0, 2]"],
     "noise": ["randomize.obs_noise.position=0.02", "randomize.obs_noise.rates=0.1"],
+    "thrust adaptation": ["controller.thrust_adaptation_tau=0.2"],
 }
 
 
@@ -109,7 +110,9 @@ def main() -> None:
     elif args.variant:
         variants += [parse_variant(v) for v in args.variant]
     else:
-        variants += [("dr (race_circle_dr)", dr_overrides())] + [(k, v) for k, v in DR_PARTS.items()]
+        dr = dr_overrides()
+        variants += [("dr (race_circle_dr)", dr), ("dr, no adaptation", [*dr, "controller.thrust_adaptation_tau=0.0"])]
+        variants += list(DR_PARTS.items())
     print(f"{'envs':>8} {'variant':>22} {'step ms':>9} {'x off':>7}")
     for n in args.num_envs:
         for row in run(args.task, args.device, n, variants, args.iters, args.repeats):

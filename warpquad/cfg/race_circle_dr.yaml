@@ -20,11 +20,15 @@ race:
   # ~1.6 m from gate 0 for the whole 24 s rollout (as reported, seeds 0 and 1); with it (seed 0,
   # BENCHMARKS.md) the final checkpoint flies 54 gates in 24 s from the start pose.
   start_pose_prob: 0.2
-  # The observation is race_circle's: with every field drawn on its own (BENCHMARKS.md) the
-  # memoryless policy keeps >= 90% of its gates on every robustness set without the accelerometer
-  # (race.obs_acceleration) or controller.thrust_adaptation_tau.
+  # The observation is race_circle's (no accelerometer or last action): the controller's thrust
+  # adaptation below tells a heavy or weak vehicle from a nominal one, so the policy need not.
 controller:
   motor_dynamics: true         # cf2 motor_tau 0.03 s, scaled per env below
+  # Divide the thrust command by a per-env estimate of measured over commanded specific force (PX4's
+  # hover-thrust estimator; firmware that runs the policy needs the same, see the C export's header).
+  # Without it the final checkpoints kept 89.7-93% of their nominal gates under mass +20%; with it
+  # >= 98% under every robustness set (seeds 0-2, BENCHMARKS.md).
+  thrust_adaptation_tau: 0.2
 randomize:
   mass: [0.75, 1.25]
   inertia: [0.8, 1.2]
