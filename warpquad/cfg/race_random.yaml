@@ -66,5 +66,7 @@ policy:
   obs_normalization: true      # metres of corners and m/s of velocity side by side
 runner:
   num_steps_per_env: 24
-  max_iterations: 400
+  # 600, not 400: at 400 seed 1 had not converged (level-3 success 0.47) and crashed into the floor
+  # in 70% of the split_s random starts; at 600 every seed meets the zero-shot bar (BENCHMARKS.md).
+  max_iterations: 600
   save_interval: 50
