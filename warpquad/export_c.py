@@ -296,7 +296,9 @@ def _action_doc(cfg: TaskConfig) -> tuple[list[str], list[str]]:
             "The simulator replaces a non-finite action by 0 (mid-range thrust, zero rates).",
             f"{PREFIX}_THRUST(a0) and {PREFIX}_RATE(a, limit) below apply this scaling.",
         ]
+        adaptation_defs = []
         if c.thrust_adaptation_tau > 0:  # the policy relies on it: firmware must divide the same way
+            adaptation_defs = [f"#define {PREFIX}_THRUST_ADAPTATION_TAU_S {_f(c.thrust_adaptation_tau)}"]
             doc += [
                 f"Trained with thrust adaptation (controller.thrust_adaptation_tau = {c.thrust_adaptation_tau:g} s):",
                 "the controller divided this thrust by its per-vehicle estimate k of measured over",
@@ -315,6 +317,7 @@ def _action_doc(cfg: TaskConfig) -> tuple[list[str], list[str]]:
             f"#define {PREFIX}_RATE_LIMIT_ROLL {_f(c.rate_limit_rad_s[0])}",
             f"#define {PREFIX}_RATE_LIMIT_PITCH {_f(c.rate_limit_rad_s[1])}",
             f"#define {PREFIX}_RATE_LIMIT_YAW {_f(c.rate_limit_rad_s[2])}",
+            *adaptation_defs,
             "",
             f"#define {PREFIX}_CLIP(a) ((a) < -1.0f ? -1.0f : ((a) > 1.0f ? 1.0f : (a)))",
             "/* Collective thrust (N) of action[0]. */",
@@ -324,10 +327,6 @@ def _action_doc(cfg: TaskConfig) -> tuple[list[str], list[str]]:
             f"/* Body rate (rad/s) of action[1..3], e.g. {PREFIX}_RATE(action[1], {PREFIX}_RATE_LIMIT_ROLL). */",
             f"#define {PREFIX}_RATE(a, limit) ({PREFIX}_CLIP(a) * (limit))",
         ]
-        if c.thrust_adaptation_tau > 0:
-            defs[9:9] = [  # after the rate limits
-                f"#define {PREFIX}_THRUST_ADAPTATION_TAU_S {_f(c.thrust_adaptation_tau)}"
-            ]
         return doc, defs
     if isinstance(cfg, CartpoleTaskConfig):
         from warpquad.tasks.cartpole import CTRL_SCALE
