@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from warpquad.cli import add_override_argument, fail, pick_device
-from warpquad.config import ConfigError
+from warpquad.errors import ConfigError
 
 
 def _interrupt_on_sigterm() -> None:
@@ -42,8 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     try:
-        from warpquad.config import apply_overrides, config_from_dict, load_task_config, to_dict
+        from warpquad.config import apply_overrides
         from warpquad.distributed import shutdown_process_group
+        from warpquad.schema import to_dict
+        from warpquad.tasks import config_from_dict, load_task_config
         from warpquad.training import Trainer, checkpoint_config, latest_checkpoint, load_checkpoint, new_run_dir
 
         device = pick_device(args.device)

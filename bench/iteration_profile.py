@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 import warp as wp
 
-from warpquad.config import load_task_config
+from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
 
 

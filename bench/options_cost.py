@@ -24,8 +24,10 @@ import torch
 import yaml
 
 import warpquad
-from warpquad.config import load_task_config, read_yaml, resolve_task_path
+from warpquad.config import resolve_task_path
 from warpquad.evaluation import section_overrides
+from warpquad.schema import read_yaml
+from warpquad.tasks import load_task_config
 
 DR_PARTS = {
     "motors": ["controller.motor_dynamics=true"],

@@ -6,6 +6,7 @@ after it and comparing the lines: each is the SHA-256 of the float32 bytes of `o
 
     python bench/step_digest.py                       # every shipped task, 64 envs, 450 steps
     python bench/step_digest.py --tasks hover race_circle --steps 1000 > after.txt
+    PYTHONPATH=/tmp/old python bench/step_digest.py > before.txt   # a checkout of the old commit
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import torch
 
 import warpquad
 from warpquad.config import available_tasks
-
 
 # Options no shipped task turns on, so that the digests cover them too.
 VARIANTS: dict[str, tuple[str, dict]] = {
@@ -41,7 +41,9 @@ VARIANTS: dict[str, tuple[str, dict]] = {
 }
 
 
-def digest(task: str, num_envs: int, steps: int, seed: int, overrides: dict | None = None) -> dict[str, str]:
+def digest(
+    task: str, num_envs: int, steps: int, seed: int, overrides: dict | None = None, skip_log: tuple[str, ...] = ()
+) -> dict[str, str]:
     """Per-stream SHA-256 of `steps` env steps of `task` under random actions: uniform in [-1, 1]
     for the first half of the envs (crashes and resets), in [-0.1, 0.1] for the rest (near hover
     and balance, so that episodes also end by time-out)."""
@@ -60,7 +62,7 @@ def digest(task: str, num_envs: int, steps: int, seed: int, overrides: dict | No
         hashes["reward"].update(reward.numpy().tobytes())
         hashes["done"].update(done.numpy().tobytes())
         hashes["time_out"].update(extras["time_outs"].numpy().tobytes())
-        for key in sorted(extras["log"]):
+        for key in sorted(set(extras["log"]) - set(skip_log)):
             hashes["log"].update(key.encode() + torch.as_tensor(extras["log"][key]).numpy().tobytes())
     return {k: h.hexdigest()[:16] for k, h in hashes.items()}
 
@@ -71,10 +73,11 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--steps", type=int, default=450)
     parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--skip-log", nargs="*", default=[], help="log keys left out of the log digest (renamed ones)")
     args = parser.parse_args()
     for name in args.tasks or [*available_tasks(), *VARIANTS]:
         task, overrides = VARIANTS.get(name, (name, {}))
-        d = digest(task, args.num_envs, args.steps, args.seed, overrides)
+        d = digest(task, args.num_envs, args.steps, args.seed, overrides, tuple(args.skip_log))
         print(name, " ".join(f"{k}={v}" for k, v in d.items()), flush=True)
 
 

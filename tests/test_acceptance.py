@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from warpquad.config import load_task_config
+from warpquad.tasks import load_task_config
 from warpquad.training import Trainer, latest_checkpoint
 
 from .racing import play_race_checkpoint

@@ -52,7 +52,8 @@ def test_unknown_config_key():
     ],
 )
 def test_bad_config_values(task, override, message):
-    from warpquad.config import ConfigError, load_task_config
+    from warpquad.errors import ConfigError
+    from warpquad.tasks import load_task_config
 
     with pytest.raises(ConfigError, match=message):
         load_task_config(task, [override])
@@ -73,7 +74,8 @@ def test_bad_config_values(task, override, message):
 )
 def test_keys_a_task_does_not_read_are_errors(task, override):
     """One schema per task: a key the task would silently ignore is a one-line error naming the task."""
-    from warpquad.config import ConfigError, load_task_config
+    from warpquad.errors import ConfigError
+    from warpquad.tasks import load_task_config
 
     key = override.split("=")[0]
     name = "race" if task.startswith("race") else task
@@ -85,7 +87,7 @@ def test_keys_a_task_does_not_read_are_errors(task, override):
 
 
 def test_keys_each_task_reads_are_accepted():
-    from warpquad.config import load_task_config
+    from warpquad.tasks import load_task_config
 
     race = load_task_config("race_circle", ["reward.gate_bonus=2.0", "race.spawn_pos_noise=0.2"])
     assert race.reward.gate_bonus == 2.0 and race.race.spawn_pos_noise == 0.2
@@ -140,7 +142,8 @@ def test_corrupt_checkpoint(tmp_path):
 
 def test_device_sections(tmp_path):
     """`devices.<type>` applies for that device only, before --set; a bad section is one line."""
-    from warpquad.config import ConfigError, load_task_config
+    from warpquad.errors import ConfigError
+    from warpquad.tasks import load_task_config
 
     task = tmp_path / "t.yaml"
     task.write_text("task: hover\nnum_envs: 64\ndevices:\n  cpu: {num_envs: 32, ppo.num_mini_batches: 2}\n")

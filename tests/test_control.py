@@ -10,7 +10,7 @@ import warp as wp
 
 import warpquad
 from tests.reference import ctbr, random_unit_quats
-from warpquad.config import ControllerConfig
+from warpquad.control import ControllerConfig
 
 
 def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray):

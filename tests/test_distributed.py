@@ -53,8 +53,8 @@ def _rank_main(rank: int, world: int, port: int, run_dir: str, queue) -> None:
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
-    from warpquad.config import load_task_config
     from warpquad.distributed import shutdown_process_group
+    from warpquad.tasks import load_task_config
     from warpquad.training import Trainer
 
     cfg = load_task_config("hover", ["runner.max_iterations=2", "runner.num_steps_per_env=8"], num_envs=32, seed=7)

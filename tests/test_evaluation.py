@@ -6,9 +6,11 @@ import pytest
 import torch
 
 import warpquad
-from warpquad.config import ConfigError, apply_overrides, config_from_dict, load_task_config, to_dict
+from warpquad.config import apply_overrides
+from warpquad.errors import ConfigError
 from warpquad.evaluation import PERTURBATIONS, perturbation_overrides, run_episodes
-from warpquad.tasks import env_from_config
+from warpquad.schema import to_dict
+from warpquad.tasks import config_from_dict, env_from_config, load_task_config
 
 
 def _env_under(perturb: str, base: list[str] | None = None, n: int = 16):

@@ -15,9 +15,10 @@ from tensordict import TensorDict
 from torch import nn
 
 import warpquad
-from warpquad.config import RaceConfig, load_task_config
 from warpquad.errors import ConfigError
 from warpquad.export_c import export_c, observation_layout
+from warpquad.tasks import load_task_config
+from warpquad.tasks.race import RaceConfig
 from warpquad.training import make_runner
 
 CC = shutil.which("cc")

@@ -11,7 +11,7 @@ import torch
 import warp as wp
 
 import warpquad
-from warpquad.config import ConfigError
+from warpquad.errors import ConfigError
 from warpquad.gates import (
     CROSS_BACKWARD,
     CROSS_FRAME,

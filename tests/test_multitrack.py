@@ -14,8 +14,9 @@ import pytest
 import torch
 
 import warpquad
-from warpquad.config import ConfigError, load_task_config
 from warpquad.curriculum import Curriculum, progress_weights
+from warpquad.errors import ConfigError
+from warpquad.tasks import load_task_config
 from warpquad.trackgen import limit_violation, track_limits_report
 from warpquad.tracks import load_track
 from warpquad.training import Trainer

@@ -8,7 +8,7 @@ import numpy as np
 import warp as wp
 
 from tests.reference import wrench_from_motors
-from warpquad.config import ASSET_DIR
+from warpquad.schema import ASSET_DIR
 from warpquad.sim import Simulator
 
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from warpquad.config import load_task_config
 from warpquad.playback import load_policy
+from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent

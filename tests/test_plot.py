@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warpquad.config import load_task_config
 from warpquad.lapplot import plot_lap
+from warpquad.tasks import load_task_config
 from warpquad.tracks import Gate, Track
 from warpquad.training import Trainer
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import warpquad
-from warpquad.config import ConfigError
+from warpquad.errors import ConfigError
 from warpquad.tracks import load_track
 
 LEVEL = [1.0, 0.0, 0.0, 0.0]

@@ -11,7 +11,7 @@ import torch
 
 import warpquad
 from tests.reference import allocation_matrix, quat_to_mat
-from warpquad.config import ConfigError
+from warpquad.errors import ConfigError
 
 WIDE = [
     "randomize.mass=[0.8, 1.2]",

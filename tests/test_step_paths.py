@@ -7,9 +7,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from warpquad.config import load_task_config
 from warpquad.env import WarpEnv
-from warpquad.tasks import env_from_config
+from warpquad.tasks import env_from_config, load_task_config
 
 
 def _rollout(env: WarpEnv, steps: int) -> list[tuple[torch.Tensor, ...]]:

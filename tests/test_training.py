@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from warpquad.config import load_task_config
+from warpquad.tasks import load_task_config
 from warpquad.training import CheckpointError, Trainer, latest_checkpoint, load_checkpoint
 from warpquad.training.loop import EPISODE_COUNTERS
 from warpquad.training.report import log_scalars, progress_line

@@ -22,7 +22,6 @@ def pick_device(requested: str | None) -> str:
     import torch
     import warp as wp
 
-    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     if requested is None:
         return "cuda" if torch.cuda.is_available() and wp.is_cuda_available() else "cpu"
     from warpquad.sim import warp_device

@@ -22,20 +22,50 @@ arm_length / sqrt(2)):
 m1 and m3 spin clockwise seen from above (reaction torque +z), m2 and m4 counter-clockwise (-z).
 """
 
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import mujoco_warp as mjw
 import warp as wp
 
-from warpquad.config import ControllerConfig
+from warpquad.buffers import fill
 from warpquad.math import quat_rotate_inv_wxyz, quat_rotate_wxyz
-from warpquad.randomize import Airframe, delayed_action
+from warpquad.randomize import Airframe, ControllerState, delayed_action
+from warpquad.schema import require
 
 if TYPE_CHECKING:
     from warpquad.vehicle import Vehicle
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
+
+@dataclass
+class ControllerConfig:
+    """CTBR rate loop: u = K_p (w_des - w) + w x (J w), then the mixer."""
+
+    kp: list[float] = field(default_factory=lambda: [1.0e-3, 1.0e-3, 6.0e-4])
+    """Proportional rate gain per body axis (roll, pitch, yaw) in N m / (rad/s)."""
+    f_des_g_range: list[float] = field(default_factory=lambda: [0.0, 2.0])
+    """Collective thrust range in units of g (mass-normalized); action -1 -> low, +1 -> high."""
+    rate_limit_rad_s: list[float] = field(default_factory=lambda: [10.0, 10.0, 3.0])
+    """Body-rate command range (roll, pitch, yaw) in rad/s; action +-1 -> +-limit."""
+    motor_dynamics: bool = False
+    """Rotor speeds follow their commands with the vehicle's first-order `motor_tau` (and its
+    `min_thrust`); False: ideal motors, thrust = command at once (the recipe)."""
+    thrust_adaptation_tau: float = 0.0
+    """Time constant (s) of the collective-thrust adaptation; 0: off (the recipe). On, the controller
+    estimates per env how much body-z specific force its thrust command buys (an IMU reading beside
+    its own command, as PX4's hover-thrust estimator does) and divides the command by that ratio,
+    so an action asks for the same acceleration on a heavier, lighter or weaker vehicle."""
+
+    def __post_init__(self) -> None:
+        require(len(self.kp) == 3 and min(self.kp) > 0, "kp", "needs 3 positive gains")
+        lo_hi = self.f_des_g_range
+        require(len(lo_hi) == 2 and 0 <= lo_hi[0] < lo_hi[1], "f_des_g_range", "needs [low, high]")
+        rl = self.rate_limit_rad_s
+        require(len(rl) == 3 and min(rl) > 0, "rate_limit_rad_s", "needs 3 positive limits")
+        require(self.thrust_adaptation_tau >= 0, "thrust_adaptation_tau", "must be >= 0 (0: off)")
+
 
 # Per-motor signs of x, y and of the reaction yaw torque (same order as the layout above).
 MOTOR_SX = wp.constant(wp.vec4(1.0, -1.0, -1.0, 1.0))
@@ -45,16 +75,17 @@ MOTOR_SYAW = wp.constant(wp.vec4(1.0, -1.0, 1.0, -1.0))
 
 @wp.struct
 class CtbrParams:
-    """The rate controller's and mixer's constants (SI units; see `ctbr_params`)."""
+    """The rate controller's and mixer's constants (SI units), by name from the controller config
+    and the vehicle (see `ctbr_params`)."""
 
     mass: float
     gravity: float
     f_des_g_range: wp.vec2
-    rate_limit: wp.vec3
+    rate_limit_rad_s: wp.vec3
     body_id: int
     inertia: wp.vec3
-    arm: wp.vec2  # motor offsets dx, dy
-    yaw_coeff: float
+    arm_xy: wp.vec2  # motor offsets dx, dy
+    yaw_torque_coeff: float
     max_thrust: float
     kp: wp.vec3
     motor_dynamics: bool
@@ -77,28 +108,19 @@ def ctbr_params(
     delayed: bool = False,
 ) -> CtbrParams:
     """The controller constants of a vehicle flown with a controller config."""
-    p = CtbrParams()
-    p.mass = vehicle.mass
-    p.gravity = vehicle.gravity
-    p.f_des_g_range = wp.vec2(*controller.f_des_g_range)
-    p.rate_limit = wp.vec3(*controller.rate_limit_rad_s)
-    p.body_id = vehicle.body_id
-    p.inertia = wp.vec3(*vehicle.inertia)
-    p.arm = wp.vec2(*vehicle.arm_xy)
-    p.yaw_coeff = vehicle.yaw_torque_coeff
-    p.max_thrust = vehicle.max_thrust
-    p.kp = wp.vec3(*controller.kp)
-    p.motor_dynamics = controller.motor_dynamics
-    p.physics_dt = physics_dt
-    p.motor_tau = vehicle.motor_tau
-    p.min_speed = (vehicle.min_thrust / vehicle.max_thrust) ** 0.5
-    p.drag = wp.vec3(*vehicle.drag)
-    p.has_drag = max(vehicle.drag) > 0.0
-    p.randomized = randomized
-    p.delayed = delayed
-    p.adapt_thrust = controller.thrust_adaptation_tau > 0.0
-    p.adapt_rate = physics_dt / controller.thrust_adaptation_tau if p.adapt_thrust else 0.0
-    return p
+    adapt = controller.thrust_adaptation_tau > 0.0
+    return fill(
+        CtbrParams,
+        controller,
+        vehicle,
+        physics_dt=physics_dt,
+        min_speed=(vehicle.min_thrust / vehicle.max_thrust) ** 0.5,
+        has_drag=max(vehicle.drag) > 0.0,
+        randomized=randomized,
+        delayed=delayed,
+        adapt_thrust=adapt,
+        adapt_rate=physics_dt / controller.thrust_adaptation_tau if adapt else 0.0,
+    )
 
 
 @wp.func
@@ -140,14 +162,14 @@ def ctbr_decode(p: CtbrParams, a: wp.vec4) -> wp.vec4:
     f_des_g = denormalize(a[0], p.f_des_g_range[0], p.f_des_g_range[1])
     return wp.vec4(
         f_des_g * p.gravity * p.mass,
-        wp.clamp(a[1], -1.0, 1.0) * p.rate_limit[0],
-        wp.clamp(a[2], -1.0, 1.0) * p.rate_limit[1],
-        wp.clamp(a[3], -1.0, 1.0) * p.rate_limit[2],
+        wp.clamp(a[1], -1.0, 1.0) * p.rate_limit_rad_s[0],
+        wp.clamp(a[2], -1.0, 1.0) * p.rate_limit_rad_s[1],
+        wp.clamp(a[3], -1.0, 1.0) * p.rate_limit_rad_s[2],
     )
 
 
 @wp.func
-def motor_speeds(worldid: int, p: CtbrParams, af: Airframe, cmd: wp.vec4) -> wp.vec4:
+def motor_speeds(worldid: int, p: CtbrParams, af: Airframe, cs: ControllerState, cmd: wp.vec4) -> wp.vec4:
     """Advance the rotor speeds one substep toward the commanded thrust fractions `cmd`; returns
     the thrust fractions they produce (s^2)."""
     tau = p.motor_tau
@@ -163,14 +185,14 @@ def motor_speeds(worldid: int, p: CtbrParams, af: Airframe, cmd: wp.vec4) -> wp.
         wp.sqrt(wp.max(cmd[2], lo * lo)),
         wp.sqrt(wp.max(cmd[3], lo * lo)),
     )
-    s = af.motor_speed[worldid]
+    s = cs.motor_speed[worldid]
     s = s + alpha * (target - s)
-    af.motor_speed[worldid] = s
+    cs.motor_speed[worldid] = s
     return wp.cw_mul(s, s)
 
 
 @wp.func
-def thrust_gain_update(worldid: int, p: CtbrParams, af: Airframe, q: wp.vec4, v: wp.vec3) -> float:
+def thrust_gain_update(worldid: int, p: CtbrParams, cs: ControllerState, q: wp.vec4, v: wp.vec3) -> float:
     """One substep of the thrust adaptation; returns the env's estimate of measured over commanded
     specific force along body z.
 
@@ -179,14 +201,14 @@ def thrust_gain_update(worldid: int, p: CtbrParams, af: Airframe, q: wp.vec4, v:
     it slightly). It is compared with the specific force the controller commanded for that
     substep on the nominal vehicle, and the ratio is low-passed (rate dt / tau), so motor lag and
     manoeuvres average out while a heavier vehicle or weaker motors show within a few tau."""
-    k = af.thrust_gain[worldid]
-    cmd = af.prev_accel_cmd[worldid]
+    k = cs.thrust_gain[worldid]
+    cmd = cs.adapt_prev_cmd[worldid]
     if cmd > 0.3 * p.gravity:  # near free fall the ratio says little (and at reset there is none)
-        a = (v - af.prev_vel[worldid]) / p.physics_dt + wp.vec3(0.0, 0.0, p.gravity)
+        a = (v - cs.adapt_prev_vel[worldid]) / p.physics_dt + wp.vec3(0.0, 0.0, p.gravity)
         f_z = wp.dot(a, quat_rotate_wxyz(q, wp.vec3(0.0, 0.0, 1.0)))
         k = k + p.adapt_rate * (wp.clamp(f_z / cmd, 0.25, 4.0) - k)
-        af.thrust_gain[worldid] = k
-    af.prev_vel[worldid] = v
+        cs.thrust_gain[worldid] = k
+    cs.adapt_prev_vel[worldid] = v
     return wp.clamp(k, 0.5, 2.0)
 
 
@@ -198,11 +220,11 @@ def ctbr_controller(
     qpos_in: wp.array2d(dtype=float),
     qvel_in: wp.array2d(dtype=float),
     action_in: wp.array2d(dtype=float),
-    # Per-env vehicle (in; the rotor speeds in and out):
+    # Per-env vehicle (in) and controller state (in and out):
     af: Airframe,
+    cs: ControllerState,
     # Data out:
     xfrc_applied_out: wp.array2d(dtype=wp.spatial_vector),
-    motor_cmd_out: wp.array2d(dtype=float),
 ):
     """Every physics substep: action decoding, rate loop, mixer, motor clipping (and dynamics),
     wrench into xfrc_applied.
@@ -214,7 +236,7 @@ def ctbr_controller(
     # Straight-line code: loops that mutate vectors measured ~1.6x slower on the CPU.
     a = wp.vec4(action_in[worldid, 0], action_in[worldid, 1], action_in[worldid, 2], action_in[worldid, 3])
     if p.delayed:
-        a = delayed_action(worldid, action_in, af)
+        a = delayed_action(worldid, action_in, cs)
     c = ctbr_decode(p, a)
     w = wp.vec3(qvel_in[worldid, 3], qvel_in[worldid, 4], qvel_in[worldid, 5])
     kp = p.kp
@@ -226,27 +248,27 @@ def ctbr_controller(
     thrust = c[0]
     if p.adapt_thrust:
         v_world = wp.vec3(qvel_in[worldid, 0], qvel_in[worldid, 1], qvel_in[worldid, 2])
-        thrust = thrust / thrust_gain_update(worldid, p, af, q, v_world)
+        thrust = thrust / thrust_gain_update(worldid, p, cs, q, v_world)
 
-    cmd = mix(thrust, u, p.arm, p.yaw_coeff) / p.max_thrust
+    cmd = mix(thrust, u, p.arm_xy, p.yaw_torque_coeff) / p.max_thrust
     cmd = wp.vec4(
         wp.clamp(cmd[0], 0.0, 1.0), wp.clamp(cmd[1], 0.0, 1.0), wp.clamp(cmd[2], 0.0, 1.0), wp.clamp(cmd[3], 0.0, 1.0)
     )
     if p.adapt_thrust:  # what the clipped command asks of the nominal vehicle, for the next substep
-        af.prev_accel_cmd[worldid] = (cmd[0] + cmd[1] + cmd[2] + cmd[3]) * p.max_thrust / p.mass
-    motor_cmd_out[worldid, 0] = cmd[0]
-    motor_cmd_out[worldid, 1] = cmd[1]
-    motor_cmd_out[worldid, 2] = cmd[2]
-    motor_cmd_out[worldid, 3] = cmd[3]
+        cs.adapt_prev_cmd[worldid] = (cmd[0] + cmd[1] + cmd[2] + cmd[3]) * p.max_thrust / p.mass
+    cs.motor_commands[worldid, 0] = cmd[0]
+    cs.motor_commands[worldid, 1] = cmd[1]
+    cs.motor_commands[worldid, 2] = cmd[2]
+    cs.motor_commands[worldid, 3] = cmd[3]
 
     frac = cmd
     if p.motor_dynamics:
-        frac = motor_speeds(worldid, p, af, cmd)
+        frac = motor_speeds(worldid, p, af, cs, cmd)
     thrusts = frac * p.max_thrust
     if p.randomized:
         thrusts = wp.cw_mul(thrusts, af.thrust_scale[worldid])
     force_body = wp.vec3(0.0, 0.0, thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3])
-    torque_body = motor_torque(thrusts, p.arm, p.yaw_coeff)
+    torque_body = motor_torque(thrusts, p.arm_xy, p.yaw_torque_coeff)
     if p.randomized:
         torque_body = torque_body - wp.cross(af.com_offset[worldid], force_body)
     if p.has_drag or p.randomized:
@@ -261,7 +283,7 @@ def ctbr_controller(
     )
 
 
-def ctbr_control(p: CtbrParams, data: mjw.Data, action: wp.array, af: Airframe, motor_cmd: wp.array) -> None:
-    """Launch the controller over the worlds of `data` (a shard's views: action, af and motor_cmd too)."""
-    state = [data.qpos, data.qvel, action, af]
-    wp.launch(ctbr_controller, data.nworld, inputs=[p, *state], outputs=[data.xfrc_applied, motor_cmd])
+def ctbr_control(p: CtbrParams, data: mjw.Data, action: wp.array, af: Airframe, cs: ControllerState) -> None:
+    """Launch the controller over the worlds of `data` (a shard's views: action, af and cs too)."""
+    state = [data.qpos, data.qvel, action, af, cs]
+    wp.launch(ctbr_controller, data.nworld, inputs=[p, *state], outputs=[data.xfrc_applied])

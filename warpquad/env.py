@@ -10,11 +10,12 @@ all replayed as one Warp graph (on the CPU, one graph per world shard, replayed 
 threads). The returned tensors are copies, so rsl-rl's rollout storage, which keeps the previous
 observation across the next step, is never overwritten.
 
-A task module (`warpquad/tasks/<task>.py`) subclasses `WarpEnv` with its control launch, its
-step and reset kernels, and the arguments they take (`_task_args`).
+A task module (`warpquad/tasks/<task>`) subclasses `WarpEnv` with its control launch, its step
+and reset kernels, and the arguments they take (`_task_args`). Per-env buffers are the fields of
+`wp.struct`s (`EnvBuffers` here, one struct per task family), allocated from those fields by
+`PerEnv` and seen from torch through `env.view` (see `warpquad/buffers.py`).
 """
 
-import dataclasses
 from abc import abstractmethod
 from collections.abc import Callable
 
@@ -23,13 +24,21 @@ import warp as wp
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from warpquad.buffers import PerEnv, TorchViews
 from warpquad.config import TaskConfig
 from warpquad.math import is_finite_row
+from warpquad.observation import width
 from warpquad.sim import Shard, Simulator, num_cpu_shards
 from warpquad.stats import NUM_TERMS, EpisodeStats, Metric, Stat, record_episode, record_terms
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
+
+# Outcome bits of an env step (`close_step`); any bit ends the episode.
+CRASHED = wp.constant(1)  # a crash (a non-finite state included): terminated
+FINISHED = wp.constant(2)  # the task is done (an open course flown to its end): terminated
+TIME_OUT = wp.constant(4)  # the time limit: truncated
+NON_FINITE = wp.constant(8)  # the state or the action went non-finite (with CRASHED)
 
 
 @wp.struct
@@ -82,46 +91,28 @@ def close_step(
     worldid: int,
     reward: float,
     steps: int,
-    terminated: bool,
-    time_out: bool,
-    crashed: bool,
-    non_finite: bool,
+    outcome: int,
     distance_mean: float,
     final_distance: float,
     env: EnvBuffers,
 ) -> bool:
     """The end of every task kernel: the step's outputs, the episode counters and, when the
-    episode ends (terminated or timed out), its statistics. Returns whether it ended."""
+    episode ends (`outcome`: CRASHED | FINISHED | TIME_OUT | NON_FINITE bits, 0 while it goes
+    on), its statistics. Returns whether it ended."""
     ep_return = env.episode_return[worldid] + reward
     env.episode_length[worldid] = steps
     env.episode_return[worldid] = ep_return
     env.reward[worldid] = reward
+    time_out = (outcome & TIME_OUT) != 0
     env.time_out[worldid] = wp.where(time_out, 1.0, 0.0)
-    done = terminated or time_out
+    done = outcome != 0
     env.done[worldid] = wp.where(done, 1.0, 0.0)
     if done:
+        crashed = (outcome & CRASHED) != 0
+        non_finite = (outcome & NON_FINITE) != 0
         record_episode(env.stats, crashed, time_out, non_finite, ep_return, steps, distance_mean, final_distance)
         record_terms(env.stats, env.term_sum, worldid)
     return done
-
-
-@dataclasses.dataclass
-class EnvView:
-    """Torch views (zero-copy) of an env's state and buffers, for tests, playback and debugging.
-
-    Writing into them changes the env: e.g. `env.view.qpos[:] = ...` places the vehicles."""
-
-    qpos: torch.Tensor
-    qvel: torch.Tensor
-    action: torch.Tensor
-    obs: torch.Tensor
-    reward: torch.Tensor
-    done: torch.Tensor
-    time_out: torch.Tensor
-    episode_length: torch.Tensor
-    episode_return: torch.Tensor
-    term_sum: torch.Tensor
-    """Per-term reward sums of the current episodes (num_envs x NUM_TERMS, columns by `Term`)."""
 
 
 class WarpEnv(VecEnv):
@@ -136,11 +127,13 @@ class WarpEnv(VecEnv):
     num_actions: int
     metrics: tuple[Metric, ...]
     """What `episode_stats()` and `extras["log"]` report (with `reward_metrics` of the terms the task pays)."""
-    view_cls: type[EnvView] = EnvView
+    view: TorchViews
+    """Zero-copy torch views of every per-env buffer, by struct field name (`env.view.qpos`)."""
 
     def __init__(self, cfg: TaskConfig, device: str = "cpu") -> None:
         self.cfg = cfg
         self.num_envs = cfg.num_envs
+        self.num_obs = width(cfg.observation())
         self.physics_dt = cfg.sim.physics_dt
         self.substeps = cfg.sim.substeps
         self.step_dt = self.physics_dt * self.substeps
@@ -157,21 +150,17 @@ class WarpEnv(VecEnv):
         self.num_shards = len(self.sim.shards)
         self.device = torch.device(device)
         self.wp_device = self.sim.wp_device
-        n = self.num_envs
-
-        with wp.ScopedDevice(self.wp_device):
-            self._action = wp.zeros((n, self.num_actions), dtype=float)
-            self._obs = wp.zeros((n, self.num_obs), dtype=float)
-            self._reward = wp.zeros(n, dtype=float)
-            self._time_out = wp.zeros(n, dtype=float)
-            self._done = wp.zeros(n, dtype=float)
-            self._episode_length = wp.zeros(n, dtype=int)
-            self._episode_return = wp.zeros(n, dtype=float)
-            self._term_sum = wp.zeros((n, NUM_TERMS), dtype=float)
-            self._rng = wp.zeros(n, dtype=wp.uint32)
-            self._alloc_task_buffers()
         self.stats = EpisodeStats(self.metrics, self.num_shards, self.wp_device)
-        self.view = self._make_view()
+        self._buffers: list[PerEnv] = []
+        with wp.ScopedDevice(self.wp_device):
+            self.env_buffers = self._declare(
+                EnvBuffers,
+                shapes={"action": (self.num_actions,), "obs": (self.num_obs,), "term_sum": (NUM_TERMS,)},
+                given={"qpos": self.sim.data.qpos, "qvel": self.sim.data.qvel},
+                per_shard={"stats": lambda s: self.stats.block(s.index)},
+            )
+            self._alloc_task_buffers()
+        self.view = TorchViews(*(b.torch for b in self._buffers), self._extra_views())
         self._seed_rng()
 
         self.reset()
@@ -183,6 +172,12 @@ class WarpEnv(VecEnv):
         self.stats.log_t.zero_()
         self.reset()
 
+    def _declare(self, struct, **kwargs) -> PerEnv:
+        """Allocate a struct of per-env buffers (`PerEnv`'s arguments); its fields join `view`."""
+        buffers = PerEnv(struct, self.num_envs, **kwargs)
+        self._buffers.append(buffers)
+        return buffers
+
     # -- task hooks -------------------------------------------------------------------------
 
     @abstractmethod
@@ -190,13 +185,17 @@ class WarpEnv(VecEnv):
         """The MJCF path or compiled MjModel."""
 
     def _alloc_task_buffers(self) -> None:
-        """Allocate task-specific Warp buffers (inside the env's device scope)."""
+        """Declare the task's buffer structs with `_declare` (inside the env's device scope)."""
+
+    def _extra_views(self) -> dict[str, torch.Tensor]:
+        """Torch views of arrays that are no per-env buffer (the model's fields), for `view`."""
+        return {}
 
     def _per_world_model_fields(self) -> tuple[str, ...]:
         """Model fields the task needs one row per world of (domain randomisation)."""
         return ()
 
-    # Every launch hook takes the shard of worlds it runs on and passes `s.view(buffer)` for
+    # Every launch hook takes the shard of worlds it runs on and passes the shard's views of the
     # per-env buffers, so the same code serves one graph or several.
 
     @abstractmethod
@@ -220,39 +219,6 @@ class WarpEnv(VecEnv):
     def _launch_reset(self, s: Shard) -> None:
         inputs, outputs = self._task_args(s)
         wp.launch(self.reset_kernel, s.n, inputs=inputs, outputs=outputs)
-
-    def _make_view(self, **task: torch.Tensor) -> EnvView:
-        """The env's `view`; tasks add their own buffers as keyword arguments."""
-        return self.view_cls(
-            qpos=self.sim.qpos,
-            qvel=self.sim.qvel,
-            action=wp.to_torch(self._action),
-            obs=wp.to_torch(self._obs),
-            reward=wp.to_torch(self._reward),
-            done=wp.to_torch(self._done),
-            time_out=wp.to_torch(self._time_out),
-            episode_length=wp.to_torch(self._episode_length),
-            episode_return=wp.to_torch(self._episode_return),
-            term_sum=wp.to_torch(self._term_sum),
-            **task,
-        )
-
-    def env_buffers(self, s: Shard) -> EnvBuffers:
-        """The shared per-env buffers of shard `s`, as the task kernels take them."""
-        b = EnvBuffers()
-        b.qpos = s.data.qpos
-        b.qvel = s.data.qvel
-        b.action = s.view(self._action)
-        b.obs = s.view(self._obs)
-        b.reward = s.view(self._reward)
-        b.time_out = s.view(self._time_out)
-        b.done = s.view(self._done)
-        b.episode_length = s.view(self._episode_length)
-        b.episode_return = s.view(self._episode_return)
-        b.term_sum = s.view(self._term_sum)
-        b.rng = s.view(self._rng)
-        b.stats = self.stats.block(s.index)
-        return b
 
     # -- the step ---------------------------------------------------------------------------
 
@@ -283,7 +249,8 @@ class WarpEnv(VecEnv):
         return self._observations(), {}
 
     def _seed_rng(self) -> None:
-        wp.launch(rng_init, self.num_envs, inputs=[self.cfg.seed], outputs=[self._rng], device=self.wp_device)
+        rng = self.env_buffers.arrays["rng"]
+        wp.launch(rng_init, self.num_envs, inputs=[self.cfg.seed], outputs=[rng], device=self.wp_device)
 
     def get_observations(self) -> TensorDict:
         return self._observations()

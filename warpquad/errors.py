@@ -19,3 +19,13 @@ class CheckpointError(WarpquadError, RuntimeError):
 
 class DeviceError(WarpquadError, RuntimeError):
     """The requested device (or torchrun layout) cannot be used on this machine."""
+
+
+class FieldError(ConfigError):
+    """A config field's value is invalid. `key` is the field's path below the object that raised
+    it; `schema.from_dict` prefixes the path of that object within the file."""
+
+    def __init__(self, key: str, detail: str) -> None:
+        super().__init__(f"invalid value for '{key}': {detail}")
+        self.key = key
+        self.detail = detail

@@ -16,7 +16,10 @@ from pathlib import Path
 
 import torch
 
-from warpquad.config import ConfigError, RandomizeConfig, TaskConfig, read_yaml
+from warpquad.config import TaskConfig
+from warpquad.errors import ConfigError
+from warpquad.randomize import RandomizeConfig
+from warpquad.schema import read_yaml
 from warpquad.tasks.race import RaceEnv
 
 # name -> overrides, given the checkpoint's config (the delay is a time, the policy rate may vary).

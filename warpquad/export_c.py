@@ -20,8 +20,11 @@ import torch
 from rsl_rl.modules import EmpiricalNormalization
 from torch import nn
 
-from warpquad.config import CartpoleTaskConfig, QuadTaskConfig, RaceTaskConfig, TaskConfig
+from warpquad.config import TaskConfig
 from warpquad.errors import ConfigError
+from warpquad.tasks.cartpole import CartpoleTaskConfig
+from warpquad.tasks.quad import QuadTaskConfig
+from warpquad.tasks.race import RaceTaskConfig
 
 PREFIX = "WARPQUAD_POLICY"
 HEADER = "warpquad_policy.h"
@@ -30,64 +33,6 @@ SOURCE = "warpquad_policy.c"
 # torch.nn.SELU's constants (Klambauer et al. 2017).
 SELU_ALPHA = 1.6732632423543772848170429916717
 SELU_SCALE = 1.0507009873554804934193349852946
-
-
-@dataclass
-class ObsGroup:
-    """Consecutive observation slots of one quantity."""
-
-    name: str
-    """C name of the group (slot names append its components: POS_X)."""
-    components: list[str]
-    """Component suffixes; [""] for a scalar."""
-    doc: str
-    """Meaning, unit and frame."""
-
-
-def observation_layout(cfg: TaskConfig) -> list[ObsGroup]:
-    """The observation vector of a task config, as the task kernels write it."""
-    if isinstance(cfg, CartpoleTaskConfig):  # cartpole_observation
-        return [
-            ObsGroup("CART_POS", [""], "cart position (m)"),
-            ObsGroup("POLE_ANGLE", [""], "pole angle from upright (rad)"),
-            ObsGroup("CART_VEL", [""], "cart velocity (m/s)"),
-            ObsGroup("POLE_RATE", [""], "pole angular velocity (rad/s)"),
-        ]
-    if not isinstance(cfg, QuadTaskConfig):
-        raise ConfigError(f"export_c: no observation layout for task '{cfg.task}'")
-    xyz, wxyz = ["X", "Y", "Z"], ["W", "X", "Y", "Z"]
-    groups = [  # state_observation: free-joint qpos and qvel
-        ObsGroup("POS", xyz, "position (m), world frame (z up)"),
-        ObsGroup("QUAT", wxyz, "attitude quaternion w, x, y, z (body to world)"),
-        ObsGroup("VEL", xyz, "linear velocity (m/s), world frame"),
-        ObsGroup("RATE", xyz, "body rates roll, pitch, yaw (rad/s), body frame (x forward, y left, z up)"),
-    ]
-    if isinstance(cfg, RaceTaskConfig):  # race_observation
-        r = cfg.race
-        where = "minus the position (m), world frame" if r.obs_relative_gate else "(m), world frame"
-        groups.append(ObsGroup("GATE", xyz, f"target gate centre {where}"))
-        if r.obs_next_next_gate:
-            groups.append(ObsGroup("NEXT_GATE", xyz, f"centre of the gate after the target {where}"))
-        if r.obs_gate_orientation:
-            groups.append(ObsGroup("GATE_QUAT", wxyz, "target gate orientation quaternion w, x, y, z"))
-        if getattr(r, "obs_gate_frame", False):
-            gates = [("GATE", "target gate")] + [("NEXT_GATE", "gate after the target")] * r.obs_next_next_gate
-            for name, what in gates:
-                for k, corner in enumerate(("+w/2, +h/2", "-w/2, +h/2", "-w/2, -h/2", "+w/2, -h/2")):
-                    doc = f"{what}'s opening corner (y, z) = ({corner}) minus the position (m), body frame"
-                    groups.append(ObsGroup(f"{name}_CORNER{k}", xyz, doc))
-        if getattr(r, "obs_body_velocity", False):
-            groups.append(ObsGroup("BODY_VEL", xyz, "linear velocity (m/s), body frame"))
-        if r.obs_acceleration:
-            doc = "accelerometer: specific force over the last policy step (m/s^2), body frame, +g up at rest"
-            groups.append(ObsGroup("ACC", xyz, doc))
-        if r.obs_last_action:
-            groups.append(ObsGroup("LAST_ACTION", ["THRUST", "ROLL", "PITCH", "YAW"], "the previous policy output"))
-    return groups
-
-
-def _slot_names(groups: list[ObsGroup]) -> list[str]:
-    return [g.name + (f"_{c}" if c else "") for g in groups for c in g.components]
 
 
 def _f(value: float) -> str:
@@ -375,8 +320,8 @@ def export_c(actor: nn.Module, cfg: TaskConfig, out_dir: str | Path, checkpoint:
     not fit the task config's observation layout.
     """
     code = _generate(actor_layers(actor))
-    groups = observation_layout(cfg)
-    slots = _slot_names(groups)
+    groups = cfg.observation()  # the task's slots: one layout for the kernels and this header
+    slots = [name for g in groups for name in g.c_names]
     if len(slots) != code.n_in:
         raise ConfigError(f"export_c: the actor takes {code.n_in} observations, task '{cfg.task}' has {len(slots)}")
     action_doc, action_defs = _action_doc(cfg)
@@ -406,9 +351,9 @@ def export_c(actor: nn.Module, cfg: TaskConfig, out_dir: str | Path, checkpoint:
     ]
     start = 0
     for g in groups:
-        n = len(g.components)
+        n = g.width
         where = f"obs[{start}]" if n == 1 else f"obs[{start}..{start + n - 1}]"
-        doc.append(f"  {where:<12} {g.name}: {g.doc}")
+        doc.append(f"  {where:<12} {g.c_name or g.name.upper()}: {g.doc}")
         start += n
     doc += ["", *action_doc]
     header = [

@@ -16,7 +16,7 @@ its own `track` index; every loop over gates stops at that track's count, so a p
 never read (they hold NaN positions, which would show at once if one were).
 
 Per-env gate offsets (`gate_offset`, num_envs x max gates) move each env's gates when the table's
-`pos_noise` is positive; every reader goes through `gate_position`, so the reward, the crossing
+`gate_pos_noise` is positive; every reader goes through `gate_position`, so the reward, the crossing
 test and the observation agree on where an env's gates are.
 """
 
@@ -43,7 +43,7 @@ GATE_CRASH = wp.constant(2)  # flew into a gate's frame
 
 
 @wp.struct
-class GateTable:
+class TrackTable:
     """The gates of T tracks as the kernels read them: gate rows (track x gate, padded to the
     longest track) and track rows."""
 
@@ -59,10 +59,10 @@ class GateTable:
     world_low: wp.array(dtype=wp.vec3)  # per track: the crash box
     world_high: wp.array(dtype=wp.vec3)
     border: float  # frame width around the opening (m)
-    pos_noise: float  # > 0: the per-env offsets move the gates
+    gate_pos_noise: float  # > 0: the per-env offsets move the gates
 
 
-def gate_table(tracks: Track | Sequence[Track], border: float, pos_noise: float) -> GateTable:
+def track_table(tracks: Track | Sequence[Track], border: float, gate_pos_noise: float) -> TrackTable:
     """The device table of one track or of several (allocate inside the env's device scope)."""
     tracks = [tracks] if isinstance(tracks, Track) else list(tracks)
     n_max = max(len(t.gates) for t in tracks)
@@ -76,7 +76,7 @@ def gate_table(tracks: Track | Sequence[Track], border: float, pos_noise: float)
         pos[i, :n] = [g.position for g in t.gates]
         quat[i, :n] = [g.quat for g in t.gates]
         half[i, :n] = [[0.5 * g.size[0], 0.5 * g.size[1]] for g in t.gates]
-    g = GateTable()
+    g = TrackTable()
     g.pos = wp.array(pos, dtype=wp.vec3)
     g.quat = wp.array(quat, dtype=wp.vec4)
     g.world_to_gate = wp.array(np.swapaxes(rotation_matrices(quat), -1, -2), dtype=wp.mat33)
@@ -91,7 +91,7 @@ def gate_table(tracks: Track | Sequence[Track], border: float, pos_noise: float)
     g.world_low = wp.array([t.world_low for t in tracks], dtype=wp.vec3)
     g.world_high = wp.array([t.world_high for t in tracks], dtype=wp.vec3)
     g.border = border
-    g.pos_noise = pos_noise
+    g.gate_pos_noise = gate_pos_noise
     return g
 
 
@@ -110,12 +110,12 @@ def rotation_matrices(quats: np.ndarray) -> np.ndarray:
 
 @wp.func
 def gate_position(
-    gates: GateTable, gate_offset: wp.array2d(dtype=wp.vec3), worldid: int, track: int, gate: int
+    gates: TrackTable, gate_offset: wp.array2d(dtype=wp.vec3), worldid: int, track: int, gate: int
 ) -> wp.vec3:
     """Where env `worldid` (flying `track`) has gate `gate`: the track's position plus the env's
     offset (if any)."""
     g = gates.pos[track, gate]
-    if gates.pos_noise > 0.0:  # no offset read (and no rounding) when the gates are fixed
+    if gates.gate_pos_noise > 0.0:  # no offset read (and no rounding) when the gates are fixed
         g = g + gate_offset[worldid, gate]
     return g
 
@@ -124,12 +124,6 @@ def gate_position(
 def to_gate_frame(p: wp.vec3, centre: wp.vec3, world_to_gate: wp.mat33) -> wp.vec3:
     """World point -> the gate's frame (origin at the opening's centre, +x the direction of travel)."""
     return world_to_gate @ (p - centre)
-
-
-@wp.func
-def to_body_frame(q: wp.vec4, v: wp.vec3) -> wp.vec3:
-    """World vector -> the frame of attitude q (w,x,y,z): rotation by the conjugate."""
-    return quat_rotate_wxyz(wp.vec4(q[0], -q[1], -q[2], -q[3]), v)
 
 
 @wp.func
@@ -165,7 +159,7 @@ def classify_crossing(l0: wp.vec3, l1: wp.vec3, half_size: wp.vec2, border: floa
 @wp.func
 def segment_gate_event(
     worldid: int,
-    gates: GateTable,
+    gates: TrackTable,
     gate_offset: wp.array2d(dtype=wp.vec3),
     track: int,
     target: int,
@@ -195,7 +189,7 @@ def segment_gate_event(
 @wp.kernel
 def gate_crossing(
     # Model:
-    gates: GateTable,
+    gates: TrackTable,
     # Data in:
     qpos_in: wp.array2d(dtype=float),
     track_in: wp.array(dtype=int),
@@ -218,7 +212,7 @@ def gate_crossing(
 
 
 def detect_gate_crossings(
-    gates: GateTable,
+    gates: TrackTable,
     qpos: wp.array,
     target_gate: wp.array,
     gate_offset: wp.array,

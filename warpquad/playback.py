@@ -9,9 +9,10 @@ import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from warpquad.config import TaskConfig, apply_overrides, config_from_dict, to_dict
+from warpquad.config import TaskConfig, apply_overrides
 from warpquad.env import WarpEnv
-from warpquad.tasks import env_from_config
+from warpquad.schema import to_dict
+from warpquad.tasks import config_from_dict, env_from_config
 from warpquad.tasks.quad import QuadEnv
 from warpquad.tasks.race import RaceEnv
 from warpquad.training import checkpoint_config, load_checkpoint, load_weights, make_runner

@@ -28,7 +28,7 @@ class Term(enum.IntEnum):
     ORIENTATION = 1
     CRASH = 2
     ALIVE = 3
-    GATE = 4
+    GATE_BONUS = 4
     BODY_RATE = 5
 
 

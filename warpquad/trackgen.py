@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from warpquad.config import _require
 from warpquad.errors import ConfigError
+from warpquad.schema import from_dict, require
 from warpquad.tracks import Gate, Track
 
 _HORIZONTAL_EPS = 1e-6
@@ -85,28 +85,28 @@ class TrackGenConfig:
     def __post_init__(self) -> None:
         lo, hi = self.gate_count_range
         least = 3 if self.loop else 2
-        _require(least <= lo <= hi, "trackgen.n_gates", f"needs a count or [low, high] with {least} <= low <= high")
-        _require(self.min_spacing > 0, "trackgen.min_spacing", "must be > 0")
-        _require(self.max_spacing > self.min_spacing, "trackgen.max_spacing", "must be > min_spacing")
+        require(least <= lo <= hi, "n_gates", f"needs a count or [low, high] with {least} <= low <= high")
+        require(self.min_spacing > 0, "min_spacing", "must be > 0")
+        require(self.max_spacing > self.min_spacing, "max_spacing", "must be > min_spacing")
         hr = self.height_range
-        _require(len(hr) == 2 and hr[0] < hr[1], "trackgen.height_range", "needs [low, high] with low < high")
-        _require(0 < self.max_turn < math.pi, "trackgen.max_turn", "must be in (0, pi) rad")
-        _require(0 <= self.max_climb < math.pi / 2, "trackgen.max_climb", "must be in [0, pi/2) rad")
-        _require(len(self.gate_size) == 2 and min(self.gate_size) > 0, "trackgen.gate_size", "needs 2 positive sizes")
-        _require(0 <= self.split_s_prob <= 1, "trackgen.split_s_prob", "must be in [0, 1]")
-        _require(self.split_s_drop > self.gate_size[1], "trackgen.split_s_drop", "must exceed the gate height")
+        require(len(hr) == 2 and hr[0] < hr[1], "height_range", "needs [low, high] with low < high")
+        require(0 < self.max_turn < math.pi, "max_turn", "must be in (0, pi) rad")
+        require(0 <= self.max_climb < math.pi / 2, "max_climb", "must be in [0, pi/2) rad")
+        require(len(self.gate_size) == 2 and min(self.gate_size) > 0, "gate_size", "needs 2 positive sizes")
+        require(0 <= self.split_s_prob <= 1, "split_s_prob", "must be in [0, 1]")
+        require(self.split_s_drop > self.gate_size[1], "split_s_drop", "must exceed the gate height")
         fits = self.split_s_prob == 0 or self.split_s_drop <= hr[1] - hr[0]
-        _require(fits, "trackgen.split_s_drop", "must fit in height_range when split_s_prob > 0")
-        _require(self.min_clearance > 0, "trackgen.min_clearance", "must be > 0")
-        _require(self.start_distance > 0, "trackgen.start_distance", "must be > 0")
-        _require(self.floor < self.start_height < hr[0], "trackgen.start_height", "must be above floor, below gates")
+        require(fits, "split_s_drop", "must fit in height_range when split_s_prob > 0")
+        require(self.min_clearance > 0, "min_clearance", "must be > 0")
+        require(self.start_distance > 0, "start_distance", "must be > 0")
+        require(self.floor < self.start_height < hr[0], "start_height", "must be above floor, below gates")
         clear = hr[0] - self.gate_size[1] / 2 > self.floor
-        _require(clear, "trackgen.height_range", "the lowest gate's frame must clear the floor")
-        _require(self.world_margin >= max(self.gate_size) / 2, "trackgen.world_margin", "must be >= half a gate")
-        _require(self.max_tries >= 1, "trackgen.max_tries", "must be >= 1")
+        require(clear, "height_range", "the lowest gate's frame must clear the floor")
+        require(self.world_margin >= max(self.gate_size) / 2, "world_margin", "must be >= half a gate")
+        require(self.max_tries >= 1, "max_tries", "must be >= 1")
         if self.loop and self.split_s_prob == 0:
             need = 2 * math.pi / ((1 - _TURN_SLACK) * _INSET * hi)
-            _require(self.max_turn >= need, "trackgen.max_turn", f"a loop of {hi} gates needs >= {need:.3f} rad")
+            require(self.max_turn >= need, "max_turn", f"a loop of {hi} gates needs >= {need:.3f} rad")
 
     @property
     def gate_count_range(self) -> tuple[int, int]:
@@ -114,7 +114,7 @@ class TrackGenConfig:
         n = self.n_gates
         if isinstance(n, int):
             return n, n
-        _require(len(n) == 2, "trackgen.n_gates", "needs a count or [low, high]")
+        require(len(n) == 2, "n_gates", "needs a count or [low, high]")
         return int(n[0]), int(n[1])
 
 
@@ -144,7 +144,7 @@ def preset(name: str, **overrides: Any) -> TrackGenConfig:
     """A fresh TrackGenConfig of the named preset, with keyword overrides."""
     if name not in PRESETS:
         raise ConfigError(f"unknown trackgen preset '{name}' (known: {', '.join(PRESETS)})")
-    return TrackGenConfig(**{**PRESETS[name], **overrides})
+    return from_dict(TrackGenConfig, {**PRESETS[name], **overrides}, prefix="trackgen.")
 
 
 def yaw_quat(yaw: float) -> list[float]:

@@ -12,9 +12,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from warpquad.config import CFG_DIR, ConfigError, from_dict, read_yaml
-
-TRACK_DIR = CFG_DIR / "tracks"
+from warpquad.errors import ConfigError
+from warpquad.schema import TRACK_DIR, from_dict, read_yaml
 
 
 @dataclass
@@ -96,11 +95,7 @@ def load_track(name_or_path: str) -> Track:
     if not p.is_file():
         known = ", ".join(sorted(x.stem for x in TRACK_DIR.glob("*.yaml")))
         raise ConfigError(f"unknown track '{name_or_path}' (known: {known})")
-    data = read_yaml(p)
-    try:
-        track = from_dict(Track, data, prefix="track.")
-    except TypeError as e:  # a missing required field such as gates
-        raise ConfigError(f"track {p}: {e}") from None
+    track = from_dict(Track, read_yaml(p), prefix="track.")
     for g in track.gates:
         g.quat = normalized(g.quat)
     track.start_quat = normalized(track.start_quat)

@@ -3,12 +3,70 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from warpquad.config import ASSET_DIR, ConfigError, load_vehicle_config
+from warpquad.errors import ConfigError
+from warpquad.schema import ASSET_DIR, from_dict, read_yaml, require
+
+
+@dataclass
+class VehicleConfig:
+    """Quadcopter parameters that are not in the MJCF (mass and inertia are read from the MJCF)."""
+
+    arm_length: float
+    """Distance from the centre of mass to each motor axis (m); motors sit on the diagonals (X layout)."""
+    max_thrust: float
+    """Maximum thrust of one motor (N)."""
+    yaw_torque_coeff: float
+    """Reaction yaw torque per newton of thrust (m): tau_z = c * T."""
+    thrust_to_weight: float
+    """4 * max_thrust / (m g); checked against the MJCF mass on load."""
+    motor_xy: list[float] | None = None
+    """Motor offsets along body x and y (m) of a rectangular X frame; None: a square one,
+    arm_length / sqrt(2) on both axes. Checked against arm_length."""
+    motor_tau: float = 0.0
+    """First-order time constant of the rotor speed (s), used with controller.motor_dynamics."""
+    min_thrust: float = 0.0
+    """Thrust of one motor at its idle speed (N), used with controller.motor_dynamics."""
+    drag: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """Linear body drag along body x, y, z: f = -drag * v_body (N/(m/s))."""
+    thrust_coeff: float | None = None
+    """Rotor thrust coefficient k_f, T = k_f omega^2 (N/(rad/s)^2); documents the motor model."""
+    max_motor_speed: float | None = None
+    """Rotor speed at max_thrust (rad/s); with thrust_coeff, checked against max_thrust."""
+
+    def __post_init__(self) -> None:
+        for name in ("arm_length", "max_thrust", "yaw_torque_coeff", "thrust_to_weight"):
+            require(getattr(self, name) > 0, f"{name}", "must be > 0")
+        if self.motor_xy is not None:
+            require(len(self.motor_xy) == 2 and min(self.motor_xy) > 0, "motor_xy", "needs [x, y] > 0")
+            hyp = math.hypot(*self.motor_xy)
+            require(
+                abs(hyp - self.arm_length) <= 0.01 * self.arm_length,
+                "motor_xy",
+                f"its length {hyp:.4g} m disagrees with arm_length",
+            )
+        require(self.motor_tau >= 0, "motor_tau", "must be >= 0")
+        require(0 <= self.min_thrust < self.max_thrust, "min_thrust", "must be in [0, max_thrust)")
+        require(len(self.drag) == 3 and min(self.drag) >= 0, "drag", "needs 3 values >= 0")
+        if self.thrust_coeff is not None and self.max_motor_speed is not None:
+            t = self.thrust_coeff * self.max_motor_speed**2
+            require(
+                abs(t - self.max_thrust) <= 0.02 * self.max_thrust,
+                "thrust_coeff",
+                f"thrust_coeff * max_motor_speed^2 = {t:.4g} N disagrees with max_thrust {self.max_thrust}",
+            )
+
+
+def load_vehicle_config(name: str) -> VehicleConfig:
+    """Load warpquad/assets/<name>.yaml."""
+    path = ASSET_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"unknown vehicle '{name}': {path} not found")
+    return from_dict(VehicleConfig, read_yaml(path), prefix="vehicle.")
 
 
 @dataclass

@@ -1,20 +1,48 @@
-"""The tasks, one module each (kernels, launches and env class side by side), and `make_env`.
+"""The tasks, each in one place (its schema, kernels, launches and env class), and the registry
+that loads a task file with its schema and builds its env.
 
-- `quad.py`: what every quadcopter task shares (reward terms, spawn tail, bookkeeping, `QuadEnv`).
-- `cartpole.py`, `hover.py`, `race.py`: one task each.
+- `quad.py`: what every quadcopter task shares (schema, reward terms, spawn tail, `QuadEnv`).
+- `cartpole.py`, `hover.py`: one task each; `race/`: the race task as a package.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from warpquad.config import TaskConfig, load_task_config
+from warpquad.config import TaskConfig, load_task_data
+from warpquad.config import config_from_dict as _config_from_dict
 from warpquad.env import WarpEnv
-from warpquad.tasks.cartpole import CartpoleEnv
-from warpquad.tasks.hover import HoverEnv
-from warpquad.tasks.race import RaceEnv
+from warpquad.tasks.cartpole import CartpoleEnv, CartpoleTaskConfig
+from warpquad.tasks.hover import HoverEnv, HoverTaskConfig
+from warpquad.tasks.race import RaceEnv, RaceTaskConfig
 
+TASK_SCHEMAS: dict[str, type[TaskConfig]] = {
+    "cartpole": CartpoleTaskConfig,
+    "hover": HoverTaskConfig,
+    "race": RaceTaskConfig,
+}
+"""The schema of each env family (a task file's `task:`)."""
 ENV_CLASSES: dict[str, type[WarpEnv]] = {"cartpole": CartpoleEnv, "hover": HoverEnv, "race": RaceEnv}
+
+
+def config_from_dict(data: dict) -> TaskConfig:
+    """The task config of a mapping, built with the schema of its `task` (cartpole, hover, race)."""
+    return _config_from_dict(data, TASK_SCHEMAS)
+
+
+def load_task_config(
+    task: str, overrides: list[str] | None = None, device: str | None = None, **kwargs: Any
+) -> TaskConfig:
+    """Load a task by name (warpquad/cfg/<name>.yaml) or YAML path, then apply overrides.
+
+    Args:
+        task: Task name such as "hover", or a path to a task YAML file.
+        overrides: `a.b=c` strings, applied after the file.
+        device: "cpu" or "cuda[:N]": applies the YAML's `devices.<type>` section first
+            (None: the file's base settings).
+        **kwargs: Top-level or dotted overrides given as Python values (`num_envs=64`).
+    """
+    return config_from_dict(load_task_data(task, overrides, device, **kwargs))
 
 
 def env_from_config(cfg: TaskConfig, device: str = "cpu") -> WarpEnv:

@@ -4,10 +4,18 @@ The episode ends when the pole tilts past `cartpole.max_angle_rad`, the cart lea
 +-`cartpole.max_pos`, the state or action goes non-finite, or at the time limit (1,000 steps).
 """
 
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
 import warp as wp
 
-from warpquad.config import ASSET_DIR, CartpoleTaskConfig
-from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step, state_is_finite
+from warpquad.buffers import fill
+from warpquad.config import TaskConfig
+from warpquad.env import CRASHED, NON_FINITE, TIME_OUT, EnvBuffers, WarpEnv, begin_episode, close_step, state_is_finite
+from warpquad.observation import Slot
+from warpquad.schema import ASSET_DIR, require
 from warpquad.sim import Shard
 from warpquad.stats import EPISODE_METRICS, Term, reward_metrics
 
@@ -17,9 +25,47 @@ wp.set_module_options({"enable_backward": False})
 CTRL_SCALE = 3.0  # the actuator's ctrlrange, as in Gymnasium's InvertedPendulum
 
 
+CARTPOLE_SLOTS = (
+    Slot("cart_pos", ("",), "cart position (m)"),
+    Slot("pole_angle", ("",), "pole angle from upright (rad)"),
+    Slot("cart_vel", ("",), "cart velocity (m/s)"),
+    Slot("pole_rate", ("",), "pole angular velocity (rad/s)"),
+)
+"""What `cartpole_observation` writes."""
+
+
+@dataclass
+class CartpoleConfig:
+    """The cart-pole task (Gymnasium InvertedPendulum shape)."""
+
+    max_angle_rad: float = 0.2
+    """The episode ends when |pole angle| exceeds this."""
+    max_pos: float = 1.0
+    """The episode ends when |cart position| exceeds this (m)."""
+    reset_noise: float = 0.01
+    """qpos and qvel uniform in +-reset_noise at reset."""
+
+    def __post_init__(self) -> None:
+        require(self.max_angle_rad > 0 and self.max_pos > 0, "max_angle_rad/max_pos", "must be > 0")
+        require(self.reset_noise >= 0, "reset_noise", "must be >= 0")
+
+
+@dataclass
+class CartpoleTaskConfig(TaskConfig):
+    """Stage 1 of the recipe: balance a pole."""
+
+    task: Literal["cartpole"] = "cartpole"
+    cartpole: CartpoleConfig = field(default_factory=CartpoleConfig)
+
+    def observation(self) -> list[Slot]:
+        return list(CARTPOLE_SLOTS)
+
+
 @wp.struct
 class CartpoleParams:
-    max_angle: float
+    """`cartpole:` by name, and the time limit."""
+
+    max_angle_rad: float
     max_pos: float
     max_episode_steps: int
     reset_noise: float
@@ -75,11 +121,12 @@ def cartpole_step(
     steps = env.episode_length[worldid] + 1
     fell = not finite
     if finite:
-        fell = wp.abs(env.qpos[worldid, 1]) > c.max_angle or wp.abs(env.qpos[worldid, 0]) > c.max_pos
+        fell = wp.abs(env.qpos[worldid, 1]) > c.max_angle_rad or wp.abs(env.qpos[worldid, 0]) > c.max_pos
     time_out = (not fell) and steps >= c.max_episode_steps
     reward = wp.where(fell, 0.0, 1.0)
     env.term_sum[worldid, Term.ALIVE] = env.term_sum[worldid, Term.ALIVE] + reward
-    if close_step(worldid, reward, steps, fell, time_out, fell, not finite, 0.0, 0.0, env):
+    outcome = wp.where(fell, CRASHED, 0) | wp.where(time_out, TIME_OUT, 0) | wp.where(finite, 0, NON_FINITE)
+    if close_step(worldid, reward, steps, outcome, 0.0, 0.0, env):
         cartpole_spawn(worldid, c, env)
     cartpole_observation(worldid, env)
 
@@ -101,7 +148,6 @@ class CartpoleEnv(WarpEnv):
     """The recipe's stage 1: balance a pole, +1 per alive step, 1,000-step cap."""
 
     cfg: CartpoleTaskConfig
-    num_obs = 4
     num_actions = 1
     step_kernel = cartpole_step
     reset_kernel = cartpole_reset
@@ -110,17 +156,12 @@ class CartpoleEnv(WarpEnv):
     def _mjcf(self):
         return ASSET_DIR / "cartpole.xml"
 
-    def cartpole_params(self) -> CartpoleParams:
-        cc = self.cfg.cartpole
-        c = CartpoleParams()
-        c.max_angle = cc.max_angle_rad
-        c.max_pos = cc.max_pos
-        c.max_episode_steps = self.max_episode_length
-        c.reset_noise = cc.reset_noise
-        return c
+    def _alloc_task_buffers(self) -> None:
+        self.cartpole_params = fill(CartpoleParams, self.cfg.cartpole, max_episode_steps=self.max_episode_length)
 
     def _launch_control(self, s: Shard) -> None:
-        wp.launch(cartpole_force, s.n, inputs=[CTRL_SCALE, s.view(self._action)], outputs=[s.data.ctrl])
+        action = s.view(self.env_buffers.arrays["action"])
+        wp.launch(cartpole_force, s.n, inputs=[CTRL_SCALE, action], outputs=[s.data.ctrl])
 
     def _task_args(self, s: Shard) -> tuple[list, list]:
-        return [self.cartpole_params()], [self.env_buffers(s)]
+        return [self.cartpole_params], [self.env_buffers.view(s)]

@@ -5,41 +5,121 @@ by leaving the world box (a crash, the floor included), a non-finite state or ac
 counted in `nan_resets`) or the time limit. A new episode spawns in a random pose of the spawn box.
 """
 
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
 import numpy as np
 import warp as wp
 
-from warpquad.config import HoverTaskConfig
-from warpquad.env import EnvBuffers, state_is_finite
-from warpquad.math import quat_from_euler_wxyz
+from warpquad.buffers import fill
+from warpquad.config import TerminationConfig
+from warpquad.env import CRASHED, NON_FINITE, TIME_OUT, EnvBuffers, state_is_finite
+from warpquad.math import in_box, quat_from_euler_wxyz
+from warpquad.schema import require
 from warpquad.sim import Shard
 from warpquad.tasks.quad import (
     QuadBuffers,
     QuadEnv,
     QuadParams,
+    QuadTaskConfig,
     body_position,
     close_quad_step,
     crash_or_alive,
     shaping_reward,
     spawn_tail,
     state_observation,
-    world_in_box,
 )
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
 
+@dataclass
+class HoverTerminationConfig(TerminationConfig):
+    """Time-out and the world box of the hover task."""
+
+    world_low: list[float] = field(default_factory=lambda: [-3.0, -3.0, 0.0])
+    """Lower corner of the world box; leaving it (or z below it: the floor) is a crash (m)."""
+    world_high: list[float] = field(default_factory=lambda: [3.0, 3.0, 3.0])
+    """Upper corner of the world box (m)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(len(self.world_low) == 3 and len(self.world_high) == 3, "world_low", "need 3 values")
+        ordered = all(lo < hi for lo, hi in zip(self.world_low, self.world_high, strict=True))
+        require(ordered, "world_low", "must be below world_high on every axis")
+
+
+@dataclass
+class SpawnConfig:
+    """Random initial states of the hover task, drawn per env in the reset kernel."""
+
+    pos_low: list[float] = field(default_factory=lambda: [-1.0, -1.0, 0.5])
+    """Lower corner of the spawn box (m)."""
+    pos_high: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.5])
+    """Upper corner of the spawn box (m)."""
+    max_tilt_rad: float = 0.3
+    """Roll and pitch drawn uniformly in +-max_tilt_rad."""
+    max_yaw_rad: float = 3.14159
+    """Yaw drawn uniformly in +-max_yaw_rad."""
+    max_lin_vel: float = 0.5
+    """Each linear velocity component uniform in +-max_lin_vel (m/s)."""
+    max_ang_vel: float = 1.0
+    """Each body rate component uniform in +-max_ang_vel (rad/s)."""
+
+    def __post_init__(self) -> None:
+        require(len(self.pos_low) == 3 and len(self.pos_high) == 3, "pos_low/pos_high", "need 3 values")
+        ordered = all(lo <= hi for lo, hi in zip(self.pos_low, self.pos_high, strict=True))
+        require(ordered, "pos_low", "must be <= pos_high")
+
+
+@dataclass
+class HoverConfig:
+    """The hover task's target."""
+
+    targets: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0, 1.0], [1.0, -1.0, 1.5], [-1.0, 1.0, 0.5]])
+    """Candidate hover targets (m), world frame."""
+    target_index: int = 0
+    """Which of `targets` this run flies to."""
+
+    def __post_init__(self) -> None:
+        require(all(len(t) == 3 for t in self.targets), "targets", "each target needs 3 values")
+        require(
+            0 <= self.target_index < len(self.targets), "target_index", f"must be in [0, {len(self.targets)})"
+        )
+
+    @property
+    def target(self) -> list[float]:
+        return self.targets[self.target_index]
+
+
+@dataclass
+class HoverTaskConfig(QuadTaskConfig):
+    """Stage 2: fly to a fixed target and stay there."""
+
+    task: Literal["hover"] = "hover"
+    termination: HoverTerminationConfig = field(default_factory=HoverTerminationConfig)
+    reset: SpawnConfig = field(default_factory=SpawnConfig)
+    hover: HoverConfig = field(default_factory=HoverConfig)
+
+
+
 @wp.struct
 class HoverParams:
-    """The target and the spawn ranges."""
+    """The target, the spawn ranges and the world box, by name from `hover:`, `reset:` and
+    `termination:`."""
 
     target: wp.vec3
     pos_low: wp.vec3
     pos_high: wp.vec3
-    max_tilt: float
-    max_yaw: float
+    max_tilt_rad: float
+    max_yaw_rad: float
     max_lin_vel: float
     max_ang_vel: float
+    world_low: wp.vec3
+    world_high: wp.vec3
 
 
 @wp.func
@@ -60,10 +140,11 @@ def hover_reward(
         pos = body_position(worldid, env)
         reward = shaping_reward(worldid, p, pos, h.target, env, qb)
         dist = wp.length(pos - h.target)
-        crashed = not world_in_box(pos, p)
+        crashed = not in_box(pos, h.world_low, h.world_high)
     time_out = (not crashed) and steps >= p.max_episode_steps
     reward += crash_or_alive(worldid, p, crashed, env)
-    return close_quad_step(worldid, reward, dist, steps, crashed, time_out, crashed, not finite, env, qb)
+    outcome = wp.where(crashed, CRASHED, 0) | wp.where(time_out, TIME_OUT, 0) | wp.where(finite, 0, NON_FINITE)
+    return close_quad_step(worldid, reward, dist, steps, outcome, env, qb)
 
 
 @wp.func
@@ -80,9 +161,9 @@ def hover_spawn(
         wp.randf(state, h.pos_low[1], h.pos_high[1]),
         wp.randf(state, h.pos_low[2], h.pos_high[2]),
     )
-    roll = wp.randf(state, -h.max_tilt, h.max_tilt)
-    pitch = wp.randf(state, -h.max_tilt, h.max_tilt)
-    yaw = wp.randf(state, -h.max_yaw, h.max_yaw)
+    roll = wp.randf(state, -h.max_tilt_rad, h.max_tilt_rad)
+    pitch = wp.randf(state, -h.max_tilt_rad, h.max_tilt_rad)
+    yaw = wp.randf(state, -h.max_yaw_rad, h.max_yaw_rad)
     quat = quat_from_euler_wxyz(roll, pitch, yaw)
     spawn_tail(worldid, pos, quat, h.max_lin_vel, h.max_ang_vel, h.target, state, env, qb)
 
@@ -123,9 +204,13 @@ class HoverEnv(QuadEnv):
     """Fly to a fixed target and stay there; 13-d state observation."""
 
     cfg: HoverTaskConfig
-    num_obs = 13
     step_kernel = hover_step
     reset_kernel = hover_reset
+
+    def _alloc_task_buffers(self) -> None:
+        super()._alloc_task_buffers()
+        c = self.cfg
+        self.hover_params = fill(HoverParams, c.hover, c.reset, c.termination)
 
     @property
     def target(self) -> np.ndarray:
@@ -136,17 +221,5 @@ class HoverEnv(QuadEnv):
         t = self.cfg.termination
         return np.array(t.world_low), np.array(t.world_high)
 
-    def hover_params(self) -> HoverParams:
-        rc = self.cfg.reset
-        h = HoverParams()
-        h.target = wp.vec3(*self.cfg.hover.target)
-        h.pos_low = wp.vec3(*rc.pos_low)
-        h.pos_high = wp.vec3(*rc.pos_high)
-        h.max_tilt = rc.max_tilt_rad
-        h.max_yaw = rc.max_yaw_rad
-        h.max_lin_vel = rc.max_lin_vel
-        h.max_ang_vel = rc.max_ang_vel
-        return h
-
     def _task_args(self, s: Shard) -> tuple[list, list]:
-        return [self.quad_params(*self.world_box), self.hover_params()], [self.env_buffers(s), self.quad_buffers(s)]
+        return [self.quad_params, self.hover_params], [self.env_buffers.view(s), self.quad_buffers.view(s)]

@@ -1,63 +1,108 @@
-"""What every quadcopter task shares: the CTBR-controlled vehicle, the recipe's reward terms,
-the spawn tail and the episode bookkeeping, as @wp.funcs, and `QuadEnv`, their base env.
+"""What every quadcopter task shares: its schema (vehicle, controller, reward weights,
+randomisation), the recipe's reward terms, the spawn tail, the 13-d state observation and the
+episode bookkeeping, as @wp.funcs, and `QuadEnv`, their base env.
 
 Reward terms (recipe): progress = potential(t) - potential(t-1) with potential = -|p - target|,
 orientation = w_orientation |q_xyz|, crash on a terminating crash, alive on every other step.
-Each term is paid through `pay`, which also sums it per episode for `Episode_Reward/<term>`.
+A term is a `stats.Term` whose lower-case name is a field of the task's reward section: the
+field is its weight (the kernels read `QuadParams.reward[term]`), and `pay` sums it per episode
+for `Episode_Reward/<term>`, which every term of the section is logged as.
 """
 
+from __future__ import annotations
+
 from abc import abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 import warp as wp
 
-from warpquad.config import QuadTaskConfig
-from warpquad.control import ctbr_control, ctbr_params
-from warpquad.env import EnvBuffers, EnvView, WarpEnv, begin_episode, close_step
-from warpquad.math import in_box, potential
+from warpquad.buffers import fill
+from warpquad.config import TaskConfig
+from warpquad.control import ControllerConfig, ctbr_control, ctbr_params
+from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step
+from warpquad.math import potential
+from warpquad.observation import WXYZ, XYZ, Slot
 from warpquad.randomize import (
     Airframe,
-    AirframeArrays,
+    ControllerState,
+    RandomizeConfig,
     RandomizeParams,
-    hover_speed,
-    observe_state,
+    add_state_noise,
     push_action,
     randomize_airframe,
     randomize_params,
 )
 from warpquad.sim import Shard
-from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, Term, reward_metrics
+from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, Metric, Term, reward_metrics
 from warpquad.vehicle import load_vehicle
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
-QUAD_TERMS = (Term.PROGRESS, Term.ORIENTATION, Term.CRASH, Term.ALIVE)
+
+@dataclass
+class RewardConfig:
+    """Per-step reward terms of the quadcopter tasks (the recipe's hover reward by default); each
+    field is the weight of the `stats.Term` of its name."""
+
+    progress: float = 1.0
+    """Weight of potential(t) - potential(t-1), potential = -distance to the target (m)."""
+    orientation: float = -0.2
+    """Weight of |q_xyz|, the norm of the attitude quaternion's vector part."""
+    crash: float = -5.0
+    """Reward on a terminating crash."""
+    alive: float = 0.1
+    """Reward on every non-terminal step."""
+
+
+QUAD_STATE_SLOTS = (
+    Slot("pos", XYZ, "position (m), world frame (z up)"),
+    Slot("quat", WXYZ, "attitude quaternion w, x, y, z (body to world)"),
+    Slot("vel", XYZ, "linear velocity (m/s), world frame"),
+    Slot("rate", XYZ, "body rates roll, pitch, yaw (rad/s), body frame (x forward, y left, z up)"),
+)
+"""The recipe's 13-d state (free-joint qpos and qvel), the first columns of every quadcopter
+task's observation (`state_observation`)."""
+
+
+@dataclass
+class QuadTaskConfig(TaskConfig):
+    """What the quadcopter tasks share: the vehicle, its rate controller and the reward terms."""
+
+    vehicle: str = "cf2"
+    """Vehicle name: warpquad/assets/<vehicle>.xml and <vehicle>.yaml."""
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    randomize: RandomizeConfig = field(default_factory=RandomizeConfig)
+
+    def observation(self) -> list[Slot]:
+        return list(QUAD_STATE_SLOTS)
+
+
+def reward_terms(reward: object) -> tuple[Term, ...]:
+    """The terms a reward section weighs (a field named like the term), in `Term` order."""
+    return tuple(t for t in Term if hasattr(reward, t.name.lower()))
 
 
 @wp.struct
 class QuadParams:
-    """Reward weights and termination constants shared by the quadcopter tasks."""
+    """What the quadcopter task kernels share: the reward weights and the time limit."""
 
-    world_low: wp.vec3
-    world_high: wp.vec3
+    reward: wp.array(dtype=float)  # weight of each Term (0 for the terms the task does not pay)
     max_episode_steps: int
-    w_progress: float
-    w_orientation: float
-    r_crash: float
-    r_alive: float
 
 
 @wp.struct
 class QuadBuffers:
-    """Per-env buffers of the quadcopter tasks (one shard's views), and the randomisation that
-    every spawn draws them from."""
+    """Per-env buffers of the quadcopter tasks (one shard's views), the vehicle and controller
+    state, and the randomisation that every spawn draws them from."""
 
     potential: wp.array(dtype=float)
     distance_sum: wp.array(dtype=float)
     af: Airframe
+    cs: ControllerState
     dr: RandomizeParams
 
 
@@ -87,16 +132,16 @@ def shaping_reward(
     progress = phi - qb.potential[worldid]
     qb.potential[worldid] = phi
     q_xyz = wp.vec3(env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6])
-    return pay(env, worldid, Term.PROGRESS, p.w_progress * progress) + pay(
-        env, worldid, Term.ORIENTATION, p.w_orientation * wp.length(q_xyz)
+    return pay(env, worldid, Term.PROGRESS, p.reward[Term.PROGRESS] * progress) + pay(
+        env, worldid, Term.ORIENTATION, p.reward[Term.ORIENTATION] * wp.length(q_xyz)
     )
 
 
 @wp.func
 def crash_or_alive(worldid: int, p: QuadParams, crashed: bool, env: EnvBuffers) -> float:
     if crashed:
-        return pay(env, worldid, Term.CRASH, p.r_crash)
-    return pay(env, worldid, Term.ALIVE, p.r_alive)
+        return pay(env, worldid, Term.CRASH, p.reward[Term.CRASH])
+    return pay(env, worldid, Term.ALIVE, p.reward[Term.ALIVE])
 
 
 @wp.func
@@ -105,21 +150,16 @@ def close_quad_step(
     reward: float,
     dist: float,
     steps: int,
-    terminated: bool,
-    time_out: bool,
-    crashed: bool,
-    non_finite: bool,
+    outcome: int,
     env: EnvBuffers,
     qb: QuadBuffers,
 ) -> bool:
     """`close_step` with the distance statistics (and the action kept for a delayed controller);
     returns whether the episode ended."""
-    push_action(worldid, steps - 1, env.action, qb.dr, qb.af)
+    push_action(worldid, steps - 1, env.action, qb.dr, qb.cs)
     dist_sum = qb.distance_sum[worldid] + dist
     qb.distance_sum[worldid] = dist_sum
-    return close_step(
-        worldid, reward, steps, terminated, time_out, crashed, non_finite, dist_sum / float(steps), dist, env
-    )
+    return close_step(worldid, reward, steps, outcome, dist_sum / float(steps), dist, env)
 
 
 @wp.func
@@ -143,7 +183,7 @@ def spawn_tail(
         env.qvel[worldid, 3 + i] = wp.randf(state, -max_ang_vel, max_ang_vel)
     for i in range(4):
         env.qpos[worldid, 3 + i] = quat[i]
-    state = randomize_airframe(worldid, qb.dr, qb.af, state)
+    state = randomize_airframe(worldid, qb.dr, qb.af, qb.cs, state)
     env.rng[worldid] = state
     begin_episode(worldid, env)
     qb.potential[worldid] = potential(pos, target)
@@ -152,53 +192,22 @@ def spawn_tail(
 
 @wp.func
 def state_observation(worldid: int, env: EnvBuffers, qb: QuadBuffers):
-    """The recipe's 13-d state: position, quaternion w,x,y,z, world linear velocity, body rates
-    (with the configured gyro bias and noise)."""
+    """Write the recipe's 13-d state (QUAD_STATE_SLOTS): position, quaternion w,x,y,z, world
+    linear velocity, body rates, with the configured gyro bias and noise."""
     for i in range(7):
         env.obs[worldid, i] = env.qpos[worldid, i]
     for i in range(6):
         env.obs[worldid, 7 + i] = env.qvel[worldid, i]
-    observe_state(worldid, qb.dr, qb.af, env.rng, env.obs)
-
-
-@wp.func
-def world_in_box(pos: wp.vec3, p: QuadParams) -> bool:
-    return in_box(pos, p.world_low, p.world_high)
-
-
-@dataclass
-class QuadView(EnvView):
-    """`EnvView` plus the quadcopter buffers."""
-
-    potential: torch.Tensor
-    """Progress potential of the current target (-distance, m)."""
-    motor_commands: torch.Tensor
-    """Normalized motor commands of the last substep (num_envs x 4)."""
-    motor_speed: torch.Tensor
-    """Normalized rotor speeds (motor dynamics; num_envs x 4)."""
-    thrust_gain: torch.Tensor
-    """Thrust adaptation: each env's estimate of measured / commanded body-z specific force."""
-    thrust_scale: torch.Tensor
-    """Per-motor thrust scale of each env's episode (num_envs x 4)."""
-    tau_scale: torch.Tensor
-    kp_scale: torch.Tensor
-    drag: torch.Tensor
-    com_offset: torch.Tensor
-    rate_bias: torch.Tensor
-    action_delay: torch.Tensor
-    body_mass: torch.Tensor
-    """The model's body masses (num_envs x nbody when randomised, else 1 x nbody)."""
-    body_inertia: torch.Tensor
+    add_state_noise(worldid, qb.dr, qb.af, env.rng, env.obs)
 
 
 class QuadEnv(WarpEnv):
     """A quadcopter flown through the CTBR controller; base of the hover and race tasks."""
 
     cfg: QuadTaskConfig
-    view: QuadView
-    view_cls = QuadView
     num_actions = 4
-    metrics = EPISODE_METRICS + DISTANCE_METRICS + reward_metrics(QUAD_TERMS)
+    task_metrics: tuple[Metric, ...] = EPISODE_METRICS + DISTANCE_METRICS
+    """The task's metrics before its reward terms'."""
 
     def __init__(self, cfg: QuadTaskConfig, device: str = "cpu") -> None:
         self.vehicle = load_vehicle(cfg.vehicle)
@@ -206,6 +215,7 @@ class QuadEnv(WarpEnv):
         self.ctbr = ctbr_params(
             self.vehicle, cfg.controller, cfg.sim.physics_dt, randomized=rc.airframe, delayed=rc.history > 0
         )
+        self.metrics = self.task_metrics + reward_metrics(reward_terms(cfg.reward))
         super().__init__(cfg, device)
 
     def _per_world_model_fields(self) -> tuple[str, ...]:
@@ -215,64 +225,40 @@ class QuadEnv(WarpEnv):
         return self.vehicle.mjm
 
     def _alloc_task_buffers(self) -> None:
-        n = self.num_envs
-        self._motor_cmd = wp.zeros((n, 4), dtype=float)
-        self._potential = wp.zeros(n, dtype=float)
-        self._distance_sum = wp.zeros(n, dtype=float)
-        self._airframe = AirframeArrays(
-            n, self.cfg.randomize.history, self._episode_length, self.sim.model, self.cfg.randomize.body
+        rc = self.cfg.randomize
+        model = self.sim.model
+
+        def model_rows(name: str):  # a shard's rows when they are per world, else the one row
+            return lambda s: getattr(s.model if rc.body else model, name)
+
+        self.airframe = self._declare(
+            Airframe,
+            ones=("thrust_scale", "tau_scale", "kp_scale"),
+            per_shard={f: model_rows(f) for f in ("body_mass", "body_subtreemass", "body_inertia")},
         )
-        v = self.vehicle
-        self._randomize = randomize_params(
-            self.cfg.randomize,
-            v.body_id,
-            v.mass,
-            v.inertia,
-            float(v.mjm.body_subtreemass[0]),
-            hover_speed(v.mass, v.gravity, v.max_thrust),
+        self.controller = self._declare(
+            ControllerState,
+            shapes={"motor_commands": (4,), "action_history": (max(rc.history, 1), 4)},
+            ones=("thrust_gain",),
+            given={"episode_length": self.env_buffers.arrays["episode_length"]},
+        )
+        self.randomize = randomize_params(rc, self.vehicle)
+        self.quad_buffers = self._declare(
+            QuadBuffers,
+            per_shard={"af": self.airframe.view, "cs": self.controller.view, "dr": lambda s: self.randomize},
+        )
+        weights = [getattr(self.cfg.reward, t.name.lower(), 0.0) for t in Term]
+        self.quad_params = fill(
+            QuadParams, reward=wp.array(weights, dtype=float), max_episode_steps=self.max_episode_length
         )
 
-    def quad_params(self, world_low, world_high) -> QuadParams:
-        r = self.cfg.reward
-        p = QuadParams()
-        p.world_low = wp.vec3(*world_low)
-        p.world_high = wp.vec3(*world_high)
-        p.max_episode_steps = self.max_episode_length
-        p.w_progress = r.progress
-        p.w_orientation = r.orientation
-        p.r_crash = r.crash
-        p.r_alive = r.alive
-        return p
-
-    def quad_buffers(self, s: Shard) -> QuadBuffers:
-        b = QuadBuffers()
-        b.potential = s.view(self._potential)
-        b.distance_sum = s.view(self._distance_sum)
-        b.af = self._airframe.view(s)
-        b.dr = self._randomize
-        return b
+    def _extra_views(self) -> dict[str, torch.Tensor]:
+        model = self.sim.model  # num_envs x nbody when randomised, else 1 x nbody
+        return {"body_mass": wp.to_torch(model.body_mass), "body_inertia": wp.to_torch(model.body_inertia)}
 
     def _launch_control(self, s: Shard) -> None:
-        ctbr_control(self.ctbr, s.data, s.view(self._action), self._airframe.view(s), s.view(self._motor_cmd))
-
-    def _make_view(self, **task) -> QuadView:
-        af = self._airframe
-        return super()._make_view(
-            potential=wp.to_torch(self._potential),
-            motor_commands=wp.to_torch(self._motor_cmd),
-            motor_speed=wp.to_torch(af.motor_speed),
-            thrust_gain=wp.to_torch(af.thrust_gain),
-            thrust_scale=wp.to_torch(af.thrust_scale),
-            tau_scale=wp.to_torch(af.tau_scale),
-            kp_scale=wp.to_torch(af.kp_scale),
-            drag=wp.to_torch(af.drag),
-            com_offset=wp.to_torch(af.com_offset),
-            rate_bias=wp.to_torch(af.rate_bias),
-            action_delay=wp.to_torch(af.action_delay),
-            body_mass=wp.to_torch(self.sim.model.body_mass),
-            body_inertia=wp.to_torch(self.sim.model.body_inertia),
-            **task,
-        )
+        action = s.view(self.env_buffers.arrays["action"])
+        ctbr_control(self.ctbr, s.data, action, self.airframe.view(s), self.controller.view(s))
 
     @property
     def motor_commands(self) -> torch.Tensor:

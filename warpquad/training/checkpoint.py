@@ -62,7 +62,7 @@ def latest_checkpoint(run_dir: Path) -> Path:
 
 def _config(data: dict) -> TaskConfig:
     # Imported here: the per-task schema dispatch lives in warpquad.config.
-    from warpquad.config import config_from_dict
+    from warpquad.tasks import config_from_dict
 
     return config_from_dict(data)
 

@@ -21,9 +21,10 @@ import yaml
 from tensordict import TensorDict
 
 from warpquad import distributed
-from warpquad.config import TaskConfig, to_dict
+from warpquad.config import TaskConfig
 from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
+from warpquad.schema import to_dict
 from warpquad.tasks import env_from_config
 from warpquad.training.checkpoint import CONFIG_FILE, load_checkpoint, load_weights, save_atomic
 from warpquad.training.report import (

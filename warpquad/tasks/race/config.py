@@ -1,0 +1,184 @@
+"""The race task's schema, and the observation layout its `obs_*` flags select.
+
+`RACE_SLOTS` is the one statement of the race observation: `race_observation` writes the slots in
+this order at the columns `columns(RaceObsColumns, ...)` gives it, `num_obs` is their width, and
+the C export's header and `play.py --export`'s docs list them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from warpquad.observation import WXYZ, XYZ, Slot, active, width
+from warpquad.schema import require
+from warpquad.tasks.quad import QUAD_STATE_SLOTS, QuadTaskConfig, RewardConfig
+from warpquad.trackgen import TrackGenConfig
+
+_CORNERS = tuple(f"{k}{axis}" for k in range(4) for axis in XYZ)
+_CORNERS_DOC = (
+    "opening corners (y, z) = (+w/2, +h/2), (-w/2, +h/2), (-w/2, -h/2), (+w/2, -h/2) in gate coordinates, "
+    "minus the position (m), body frame"
+)
+
+RACE_SLOTS = (
+    *QUAD_STATE_SLOTS,
+    Slot("gate", XYZ, "target gate centre (m), world frame (minus the position with obs_relative_gate)"),
+    Slot(
+        "next_gate",
+        XYZ,
+        "centre of the gate after the target (an open course's last gate: itself), as the gate slot",
+        ("obs_next_next_gate",),
+    ),
+    Slot("gate_quat", WXYZ, "target gate orientation quaternion w, x, y, z", ("obs_gate_orientation",)),
+    Slot("gate_corners", _CORNERS, "target gate's " + _CORNERS_DOC, ("obs_gate_frame",), "GATE_CORNER"),
+    Slot(
+        "next_gate_corners",
+        _CORNERS,
+        "the gate after the target's " + _CORNERS_DOC,
+        ("obs_gate_frame", "obs_next_next_gate"),
+        "NEXT_GATE_CORNER",
+    ),
+    Slot("body_vel", XYZ, "linear velocity (m/s), body frame", ("obs_body_velocity",)),
+    Slot(
+        "acc",
+        XYZ,
+        "accelerometer: specific force over the last policy step (m/s^2), body frame, +g up at rest",
+        ("obs_acceleration",),
+    ),
+    Slot("last_action", ("_THRUST", "_ROLL", "_PITCH", "_YAW"), "the previous policy output", ("obs_last_action",)),
+)
+"""The race observation: the recipe's 13-d state and the target gate (16-d), then the options."""
+
+
+@dataclass
+class TrackGeneratorConfig(TrackGenConfig):
+    """One difficulty level of generated tracks: the limits of `warpquad.trackgen.TrackGenConfig`
+    (its defaults: the cf2 preset) plus the number of tracks and the seed of the first."""
+
+    n_gates: list[int] = field(default_factory=lambda: [6, 10])
+    """Inclusive [low, high] gate count (a split-S pair counts 2), drawn per track; [n, n] for n."""
+    num_tracks: int = 64
+    """Tracks of this level, generated with seeds seed, seed + 1, ..."""
+    seed: int = 0
+    """Seed of the level's first track."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.num_tracks >= 1, "num_tracks", "must be >= 1")
+        require(self.seed >= 0, "seed", "must be >= 0")
+
+
+@dataclass
+class RaceRewardConfig(RewardConfig):
+    """The quadcopter reward terms plus the gate bonus and a body-rate penalty."""
+
+    gate_bonus: float = 5.0
+    """Reward for passing the target gate (`Term.GATE_BONUS`)."""
+    body_rate: float = 0.0
+    """Weight of |omega| (rad/s), the body-rate norm, every step (Swift's reward penalises it;
+    off in the recipe's tasks). Use a negative weight."""
+
+
+@dataclass
+class RaceConfig:
+    """Multi-gate racing (the recipe's stage 3), on one track or on many at once."""
+
+    track: str | None = None
+    """Track name (warpquad/cfg/tracks/<track>.yaml) or a track YAML path; its world box is the crash box.
+    Set one of track, tracks and generator; none of them: circle."""
+    tracks: list[str] = field(default_factory=list)
+    """Many tracks at once (names or YAML paths), each its own difficulty level; every reset draws
+    the env's track (by the curriculum's level weights), and each track's world box is its crash box."""
+    generator: list[TrackGeneratorConfig] = field(default_factory=list)
+    """Many generated tracks (warpquad.trackgen): one section per difficulty level, each the limits
+    of a TrackGenConfig plus num_tracks and seed (track j of a level: generate_track(limits, seed + j))."""
+    curriculum: Literal["uniform", "progress"] = "uniform"
+    """How resets pick a level: 'uniform' (each level alike, the ablation) or 'progress' (by learning
+    progress: the change of the level's success rate over the last curriculum_interval iterations)."""
+    curriculum_interval: int = 10
+    """PPO iterations per curriculum window (the weights are recomputed at the end of each)."""
+    curriculum_floor: float = 0.02
+    """Added to every level's learning progress |delta success|, so that no level is dropped."""
+    gate_mode: Literal["sphere", "plane"] = "sphere"
+    """'sphere' (the recipe): a pass is coming within `gate_radius` of the target gate's centre.
+    'plane': a pass is crossing the target gate's plane forward (+x) inside its opening, tested on
+    every physics substep's segment; crossing any gate's plane within its frame border is a crash."""
+    gate_radius: float = 0.5
+    """'sphere' gates: a gate is passed when the drone comes within this distance of its centre (m)."""
+    gate_border: float = 0.1
+    """'plane' gates: width of the frame around each opening (m); a crossing there is a crash."""
+    gate_pos_noise: float = 0.0
+    """Per-episode gate displacement, uniform per axis in +- this (m), drawn per env and gate at
+    every reset; reward, gate test and observation all see the displaced gates. 0: fixed gates."""
+    start_gate: Literal["random", "fixed"] = "random"
+    """'random': spawn at a random gate i, target i+1 (the recipe); 'fixed': the track's start pose, target gate 0."""
+    start_pose_prob: float = 0.0
+    """With 'random' start gates: this fraction of resets spawns at the track's start pose (target
+    gate 0) instead, so that the policy also learns the take-off a race, and play.py, begins with."""
+    spawn_pos_noise: float = 0.1
+    """Spawn position perturbation, uniform per axis in +- this (m)."""
+    spawn_max_tilt_rad: float = 0.1
+    """Random-start roll and pitch, uniform in +- this."""
+    spawn_yaw_noise_rad: float = 0.3
+    """Random-start yaw perturbation around the heading to the target gate."""
+    spawn_max_lin_vel: float = 0.2
+    """Spawn linear velocity, uniform per axis in +- this (m/s)."""
+    spawn_max_ang_vel: float = 0.2
+    """Spawn body rates, uniform per axis in +- this (rad/s)."""
+    obs_relative_gate: bool = False
+    """Gate slots hold gate - position instead of absolute gate positions (recipe: absolute)."""
+    obs_next_next_gate: bool = False
+    """Append the gate after the target (3 more observations)."""
+    obs_gate_orientation: bool = False
+    """Append the target gate's quaternion w,x,y,z (4 more observations)."""
+    obs_gate_frame: bool = False
+    """Append the target gate's four opening corners relative to the drone, in the body frame (12
+    more; 24 with obs_next_next_gate, which adds the next gate's). Corners in gate coordinates
+    (y, z) = (+w/2, +h/2), (-w/2, +h/2), (-w/2, -h/2), (+w/2, -h/2)."""
+    obs_body_velocity: bool = False
+    """Append the linear velocity in the body frame (3 more)."""
+    obs_acceleration: bool = False
+    """Append the accelerometer's reading (3 more): the specific force of the last policy step,
+    (v_t - v_t-1) / dt + (0, 0, g), in the body frame (m/s^2; +g along body z at rest). With
+    obs_last_action a memoryless policy sees what its command did, so it can tell a heavy or weak
+    vehicle from a nominal one."""
+    obs_last_action: bool = False
+    """Append the action of this step (4 more; zeros after a reset)."""
+
+    def __post_init__(self) -> None:
+        given = [k for k, v in (("track", self.track), ("tracks", self.tracks), ("generator", self.generator)) if v]
+        require(
+            len(given) <= 1,
+            "/".join(given),
+            "race.track, race.tracks and race.generator exclude each other: set one "
+            "(race.track=null drops a task's track)",
+        )
+        if not given:
+            self.track = "circle"
+        require(all(self.tracks), "tracks", "needs track names or YAML paths")
+        require(self.curriculum_interval >= 1, "curriculum_interval", "must be >= 1")
+        require(self.curriculum_floor > 0, "curriculum_floor", "must be > 0")
+        require(self.gate_radius > 0, "gate_radius", "must be > 0")
+        require(0.0 <= self.start_pose_prob <= 1.0, "start_pose_prob", "must be in [0, 1]")
+        for name in ("spawn_pos_noise", "spawn_max_tilt_rad", "spawn_yaw_noise_rad", "spawn_max_lin_vel"):
+            require(getattr(self, name) >= 0, f"{name}", "must be >= 0")
+        require(self.spawn_max_ang_vel >= 0, "spawn_max_ang_vel", "must be >= 0")
+        require(self.gate_border >= 0, "gate_border", "must be >= 0")
+        require(self.gate_pos_noise >= 0, "gate_pos_noise", "must be >= 0")
+
+    @property
+    def num_obs(self) -> int:
+        return width(active(RACE_SLOTS, self))
+
+
+@dataclass
+class RaceTaskConfig(QuadTaskConfig):
+    """Stage 3: fly through the gates of a track (its world box replaces termination's)."""
+
+    task: Literal["race"] = "race"
+    reward: RaceRewardConfig = field(default_factory=RaceRewardConfig)
+    race: RaceConfig = field(default_factory=RaceConfig)
+
+    def observation(self) -> list[Slot]:
+        return active(RACE_SLOTS, self.race)

@@ -1,0 +1,217 @@
+"""The race env: its step and reset kernels, and `RaceEnv` (tracks, curriculum, buffers, launches)."""
+
+import numpy as np
+import torch
+import warp as wp
+
+from warpquad.buffers import fill
+from warpquad.curriculum import Curriculum
+from warpquad.env import EnvBuffers
+from warpquad.errors import ConfigError
+from warpquad.gates import detect_gate_crossings, track_table
+from warpquad.observation import columns
+from warpquad.sim import Shard
+from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, GATE_METRICS
+from warpquad.tasks.quad import QuadBuffers, QuadEnv, QuadParams
+from warpquad.tasks.race.config import RACE_SLOTS, RaceConfig, RaceTaskConfig
+from warpquad.tasks.race.observation import race_observation
+from warpquad.tasks.race.reward import race_reward
+from warpquad.tasks.race.spawn import race_spawn
+from warpquad.tasks.race.types import RaceBuffers, RaceObsColumns, RaceParams
+from warpquad.trackgen import generate_track
+from warpquad.tracks import Track, load_track
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def race_step(
+    # Model:
+    p: QuadParams,
+    r: RaceParams,
+    # Env buffers (in and out; a reset rewrites the state):
+    env: EnvBuffers,
+    qb: QuadBuffers,
+    rb: RaceBuffers,
+):
+    """After the physics substeps, in one launch: reward, gates and termination, the reset of an
+    env whose episode ended, and the observation of the (possibly new) state and target."""
+    worldid = wp.tid()
+    if race_reward(worldid, p, r, env, qb, rb):
+        race_spawn(worldid, r, env, qb, rb)
+    race_observation(worldid, r, env, qb, rb)
+
+
+@wp.kernel
+def race_reset(
+    # Model:
+    p: QuadParams,
+    r: RaceParams,
+    # Env buffers (out):
+    env: EnvBuffers,
+    qb: QuadBuffers,
+    rb: RaceBuffers,
+):
+    """A new episode in every env, and its observation (`env.reset()`)."""
+    worldid = wp.tid()
+    race_spawn(worldid, r, env, qb, rb)
+    race_observation(worldid, r, env, qb, rb)
+
+
+def race_tracks(rc: RaceConfig) -> tuple[list[Track], list[int]]:
+    """The tracks a race flies and the difficulty level of each, level by level: race.track (one
+    track), race.tracks (a level each) or race.generator (a level per section, track j of it
+    generated with the section's seed + j)."""
+    if rc.generator:
+        tracks: list[Track] = []
+        levels: list[int] = []
+        for k, g in enumerate(rc.generator):
+            tracks += [generate_track(g, g.seed + j) for j in range(g.num_tracks)]
+            levels += [k] * g.num_tracks
+        return tracks, levels
+    names = rc.tracks or [rc.track]
+    return [load_track(name) for name in names], list(range(len(names)))
+
+
+class RaceEnv(QuadEnv):
+    """Fly through the gates of a track in order (of one of many tracks, drawn per env and episode);
+    16-d observation (state + target gate) and its extensions."""
+
+    cfg: RaceTaskConfig
+    step_kernel = race_step
+    reset_kernel = race_reset
+    task_metrics = EPISODE_METRICS + DISTANCE_METRICS + GATE_METRICS
+
+    def __init__(self, cfg: RaceTaskConfig, device: str = "cpu", track: Track | None = None) -> None:
+        self.tracks, self.track_levels = ([track], [0]) if track is not None else race_tracks(cfg.race)
+        self.track = self.tracks[0]
+        """The track of a single-track env (of a multi-track one: its first track)."""
+        self.plane_gates = cfg.race.gate_mode == "plane"
+        self._track_gates = torch.tensor([len(t.gates) for t in self.tracks], device=device)
+        super().__init__(cfg, device)
+
+    def _alloc_task_buffers(self) -> None:
+        super()._alloc_task_buffers()
+        rc = self.cfg.race
+        self._gates = track_table(self.tracks, rc.gate_border, rc.gate_pos_noise)
+        self.curriculum = Curriculum(
+            self.track_levels, self.num_shards, rc.curriculum, rc.curriculum_interval, rc.curriculum_floor
+        )
+        self.race_buffers = self._declare(
+            RaceBuffers,
+            shapes={"gate_offset": (self.max_gates,)},
+            per_shard={"level_stats": lambda s: self.curriculum.block(s.index)},
+        )
+        self.race_params = fill(
+            RaceParams,
+            rc,
+            gates=self._gates,
+            sampler=self.curriculum.sampler,
+            step_dt=self.step_dt,
+            plane_gates=self.plane_gates,
+            random_start=rc.start_gate == "random",
+            obs=columns(RaceObsColumns, RACE_SLOTS, rc),
+            gravity=self.vehicle.gravity,
+        )
+
+    def _launch_control(self, s: Shard) -> None:
+        super()._launch_control(s)
+        if self.plane_gates:
+            # Before this substep's physics: the previous substep's segment (race_step tests the last).
+            rb = self.race_buffers.view(s)
+            detect_gate_crossings(
+                self._gates, s.data.qpos, rb.target_gate, rb.gate_offset, rb.prev_pos, rb.gate_event, rb.track_index
+            )
+
+    # -- tracks and curriculum ---------------------------------------------------------------
+
+    @property
+    def num_tracks(self) -> int:
+        return len(self.tracks)
+
+    @property
+    def max_gates(self) -> int:
+        """Gates of the longest track (the padded width of the per-env gate arrays)."""
+        return max(len(t.gates) for t in self.tracks)
+
+    @property
+    def num_gates(self) -> int:
+        """Gates of the track (a single-track env; with many tracks see `env_num_gates`)."""
+        if self.num_tracks > 1:
+            raise ConfigError(
+                f"this env flies {self.num_tracks} tracks, whose gate counts differ per env (env_num_gates); "
+                "evaluate one track with play.py --track NAME|FILE"
+            )
+        return len(self.track.gates)
+
+    @property
+    def env_num_gates(self) -> torch.Tensor:
+        """Gates of each env's current track (num_envs)."""
+        return self._track_gates[self.view.track_index.long()]
+
+    @property
+    def track_index(self) -> torch.Tensor:
+        """The track each env flies in its current episode (a view; index into `tracks`)."""
+        return self.view.track_index
+
+    def episode_stats(self, clear: bool = True) -> dict[str, float]:
+        """The task's metrics since the last call, plus (with several tracks) each difficulty level's
+        success rate and sampling weight (`Curriculum/level_<k>_success`, `_weight`)."""
+        out = super().episode_stats(clear)
+        levels = self.curriculum.read(clear)  # always read, so that the counters are cleared
+        if self.num_tracks > 1:
+            out.update(levels)
+        return out
+
+    def end_iteration(self) -> None:
+        """Called by the trainer after each PPO iteration: the curriculum's window and weights."""
+        self.curriculum.end_iteration()
+
+    def state_dict(self) -> dict:
+        """The curriculum's state, which the trainer's checkpoints keep for `--resume`."""
+        return {"curriculum": self.curriculum.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        if "curriculum" in state:
+            self.curriculum.load_state_dict(state["curriculum"])
+
+    # -- state -------------------------------------------------------------------------------
+
+    @property
+    def target_gate(self) -> torch.Tensor:
+        """Index of each env's target gate (a view)."""
+        return self.view.target_gate
+
+    @property
+    def gates_passed(self) -> torch.Tensor:
+        """Gates passed in each env's current episode (a view)."""
+        return self.view.gates_passed
+
+    @property
+    def episode_gates(self) -> torch.Tensor:
+        """Gates passed in each env's last finished episode (a view; written when it ends)."""
+        return self.view.episode_gates
+
+    def gate_positions(self, env_index: int = 0) -> np.ndarray:
+        """Where env `env_index` has the gates of its track now (its num_gates x 3, m): the track's
+        plus its offsets."""
+        track = self.tracks[int(self.track_index[env_index])]
+        pos = np.array([g.position for g in track.gates])
+        return pos + self.view.gate_offset[env_index, : len(pos)].cpu().numpy()
+
+    @property
+    def target(self) -> np.ndarray:
+        """Env 0's target gate position (for recording)."""
+        return self.gate_positions(0)[int(self.target_gate[0])]
+
+    @property
+    def world_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The track's crash box (with many tracks, each has its own: this is the box around all)."""
+        low = np.min([t.world_low for t in self.tracks], axis=0)
+        high = np.max([t.world_high for t in self.tracks], axis=0)
+        return low, high
+
+    def _task_args(self, s: Shard) -> tuple[list, list]:
+        buffers = [self.env_buffers.view(s), self.quad_buffers.view(s), self.race_buffers.view(s)]
+        return [self.quad_params, self.race_params], buffers

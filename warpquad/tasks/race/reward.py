@@ -1,0 +1,105 @@
+"""The race reward: the quadcopter terms toward the target gate, the gate rule (sphere or plane),
+the target's advance and laps, termination and the episode's race statistics."""
+
+import warp as wp
+
+from warpquad.curriculum import record_level
+from warpquad.env import CRASHED, FINISHED, NON_FINITE, TIME_OUT, EnvBuffers, state_is_finite
+from warpquad.gates import GATE_CRASH, GATE_PASS, gate_position, segment_gate_event
+from warpquad.math import in_box, potential
+from warpquad.stats import Stat, Term, record_lap
+from warpquad.tasks.quad import (
+    QuadBuffers,
+    QuadParams,
+    body_position,
+    close_quad_step,
+    crash_or_alive,
+    pay,
+    shaping_reward,
+)
+from warpquad.tasks.race.types import RaceBuffers, RaceParams
+
+# Forward-only kernels: no adjoint code to generate and compile.
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def race_gate(worldid: int, r: RaceParams, rb: RaceBuffers, track: int, gate: int) -> wp.vec3:
+    """Env `worldid`'s gate `gate` of `track` (displaced by its offset when gate_pos_noise > 0)."""
+    return gate_position(r.gates, rb.gate_offset, worldid, track, gate)
+
+
+@wp.func
+def race_reward(
+    worldid: int,
+    p: QuadParams,
+    r: RaceParams,
+    env: EnvBuffers,
+    qb: QuadBuffers,
+    rb: RaceBuffers,
+) -> bool:
+    """Reward, gate passing, termination and episode bookkeeping of one env; returns whether it ended."""
+    track = rb.track_index[worldid]
+    num_gates = r.gates.num_gates[track]
+    finite = state_is_finite(worldid, env)
+    steps = env.episode_length[worldid] + 1
+    passed = rb.gates_passed[worldid]
+
+    reward = float(0.0)
+    dist = float(0.0)
+    crashed = not finite
+    finished = False
+    if finite:
+        pos = body_position(worldid, env)
+        target = rb.target_gate[worldid]
+        gate = race_gate(worldid, r, rb, track, target)
+        reward = shaping_reward(worldid, p, pos, gate, env, qb)
+        w_body_rate = p.reward[Term.BODY_RATE]
+        if w_body_rate != 0.0:
+            rates = wp.vec3(env.qvel[worldid, 3], env.qvel[worldid, 4], env.qvel[worldid, 5])
+            reward += pay(env, worldid, Term.BODY_RATE, w_body_rate * wp.length(rates))
+        dist = wp.length(pos - gate)
+        crashed = not in_box(pos, r.gates.world_low[track], r.gates.world_high[track])
+        through = dist < r.gate_radius
+        if r.plane_gates:
+            # The last substep's segment, then the substeps' events, consumed here.
+            last = segment_gate_event(worldid, r.gates, rb.gate_offset, track, target, rb.prev_pos[worldid], pos)
+            event = rb.gate_event[worldid] | last
+            rb.gate_event[worldid] = 0
+            rb.prev_pos[worldid] = pos
+            crashed = crashed or (event & GATE_CRASH) != 0
+            through = (event & GATE_PASS) != 0
+        if not crashed and through:
+            reward += pay(env, worldid, Term.GATE_BONUS, p.reward[Term.GATE_BONUS])
+            passed += 1
+            target += 1
+            if target == num_gates:
+                target = 0
+                finished = not r.gates.loop[track]  # an open course is done: a success
+            rb.target_gate[worldid] = target
+            # Re-base the potential on the new target: no progress jump at the switch.
+            qb.potential[worldid] = potential(pos, race_gate(worldid, r, rb, track, target))
+            if passed % num_gates == 0:
+                record_lap(env.stats, float(steps - rb.lap_start[worldid]) * r.step_dt)
+                rb.lap_start[worldid] = steps
+    rb.gates_passed[worldid] = passed
+
+    time_out = (not crashed) and (not finished) and steps >= p.max_episode_steps
+    reward += crash_or_alive(worldid, p, crashed, env)
+    outcome = (
+        wp.where(crashed, CRASHED, 0)
+        | wp.where(finished, FINISHED, 0)
+        | wp.where(time_out, TIME_OUT, 0)
+        | wp.where(finite, 0, NON_FINITE)
+    )
+    done = close_quad_step(worldid, reward, dist, steps, outcome, env, qb)
+    if done:
+        rb.episode_gates[worldid] = passed
+        wp.atomic_add(env.stats, Stat.GATES, float(passed))
+        wp.atomic_add(env.stats, Stat.LAPS, float(passed // num_gates))
+        # Success: a full lap without a crash, or an open course flown to its end.
+        success = (not crashed) and (finished or passed >= num_gates)
+        record_level(rb.level_stats, r.sampler.track_level[track], success)
+    return done
+
+

@@ -1,0 +1,49 @@
+"""The race kernels' structs: parameters (by name from `race:`) and per-env buffers."""
+
+import warp as wp
+
+from warpquad.curriculum import TrackSampler
+from warpquad.gates import TrackTable
+from warpquad.observation import columns_struct
+from warpquad.tasks.race.config import RACE_SLOTS
+
+RaceObsColumns = columns_struct("RaceObsColumns", RACE_SLOTS, __name__)
+"""The column of each slot of RACE_SLOTS in the observation (-1: not observed)."""
+
+
+@wp.struct
+class RaceParams:
+    """The tracks, how resets pick one, the gate rule, the spawn ranges and the observation's
+    columns; the rest by name from `race:`."""
+
+    gates: TrackTable  # every track's gates, loop flag, start pose and crash box
+    sampler: TrackSampler
+    step_dt: float
+    plane_gates: bool  # gate_mode 'plane' (else 'sphere')
+    gate_radius: float
+    random_start: bool  # start_gate 'random' (else 'fixed')
+    start_pose_prob: float
+    spawn_pos_noise: float
+    spawn_max_tilt_rad: float
+    spawn_yaw_noise_rad: float
+    spawn_max_lin_vel: float
+    spawn_max_ang_vel: float
+    obs_relative_gate: bool
+    obs: RaceObsColumns
+    gravity: float  # m/s^2, for the accelerometer
+
+
+@wp.struct
+class RaceBuffers:
+    """Per-env race buffers (one shard's views)."""
+
+    track_index: wp.array(dtype=int)  # the track the env flies this episode (drawn at the reset)
+    target_gate: wp.array(dtype=int)
+    gates_passed: wp.array(dtype=int)  # in the current episode
+    lap_start: wp.array(dtype=int)  # episode step at which the current lap began
+    episode_gates: wp.array(dtype=int)  # gates of the last finished episode (survives the reset)
+    gate_offset: wp.array2d(dtype=wp.vec3)  # num_envs x max gates displacement (read if gate_pos_noise > 0)
+    prev_pos: wp.array(dtype=wp.vec3)  # plane gates: position at the last segment test
+    acc_prev_vel: wp.array(dtype=wp.vec3)  # accelerometer: world velocity at the last observation
+    gate_event: wp.array(dtype=int)  # plane gates: GATE_PASS | GATE_CRASH of this env step so far
+    level_stats: wp.array(dtype=float)  # the shard's per-level episode and success counters (not per env)
