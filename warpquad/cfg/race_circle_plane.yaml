@@ -1,54 +1,12 @@
 # race_circle through oriented gates (issue 10): a pass is a forward crossing of the 1 m x 1 m
 # opening, tested on every physics substep; the 0.1 m frames of all gates are crashes. The
 # policy also sees the next two gates' corners in its body frame and its body-frame velocity.
-task: race
-num_envs: 4096
-seed: 0
-vehicle: cf2
-sim:
-  physics_dt: 0.005
-  substeps: 4
-termination:
-  episode_length_s: 8.0        # 400 steps; the world box comes from the track
+base: race_circle
 race:
-  track: circle
-  start_gate: random
-  # A fifth of the resets take off from the track's start pose (0.2 m up, 1.3 m below gate 0), the
-  # pose a race and play.py begin with. Without it the final checkpoint of a default run held
-  # ~1.6 m from gate 0 for the whole 24 s rollout (as reported, seeds 0 and 1); with it (seed 0,
-  # BENCHMARKS.md) the final checkpoint flies 54 gates in 24 s from the start pose.
-  start_pose_prob: 0.2
   gate_mode: plane
   gate_border: 0.1
   obs_next_next_gate: true
   obs_gate_frame: true
   obs_body_velocity: true
-reward:
-  progress: 1.0
-  orientation: -0.2
-  crash: -5.0
-  alive: 0.1
-  gate_bonus: 5.0             # on passing the target gate
-ppo:
-  learning_rate: 1.0e-3
-  schedule: adaptive
-  num_learning_epochs: 5
-  # 16 minibatches (4x the gradient steps of 4) kept the action std high enough to leave the
-  # hover optimum for the gates; with 4 the policy hovered safely and stopped (issue probe).
-  num_mini_batches: 16
-  entropy_coef: 0.005
 policy:
-  # Beta actions: with a Gaussian the deterministic final checkpoint of seed 1 flew 4.6 gates per
-  # episode (3 gates in the 24 s start-pose rollout) against 18.5 in training, its thrust mean at
-  # the +1 bound; with a Beta, seeds 0/1/2 fly 58/64/59 gates in that rollout (BENCHMARKS.md).
-  distribution: beta
-  actor_hidden_dims: [64, 64]
-  critic_hidden_dims: [64, 64]
-  init_std: 1.0
   obs_normalization: true     # metres of corners and m/s of velocity side by side
-runner:
-  num_steps_per_env: 24
-  max_iterations: 150
-  save_interval: 25
-  goal_crash_rate: 0.05
-  goal_gates_passed: 3.71

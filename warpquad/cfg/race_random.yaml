@@ -9,16 +9,11 @@
 # circle (8 gates 2.35 m apart, 45 deg turns, 12 deg climbs, 1-2 m up) meets the limits of level
 # 1, split_s (legs of 8.2-13.5 m, turns to 148 deg, a 1.98 m split-S dive, 1.05-3.7 m up) those
 # of level 3 (tests/test_multitrack.py checks both).
-task: race
-num_envs: 4096
-seed: 0
-vehicle: cf2
-sim:
-  physics_dt: 0.005
-  substeps: 4
-termination:
-  episode_length_s: 8.0        # 400 steps; each track's world box is its crash box
+# race_circle_plane's observation (gates relative to the drone, see below) with the recipe's
+# sphere gate rule and race_splits' reward.
+base: race_circle_plane
 race:
+  track: null                  # the generator's tracks instead
   generator:
     # Level 0: short open courses, gentle turns (success: flown to the last gate).
     - {num_tracks: 256, seed: 0, loop: false, n_gates: [3, 5], min_spacing: 2.0, max_spacing: 5.0,
@@ -39,34 +34,17 @@ race:
   curriculum_floor: 0.02
   gate_mode: sphere            # the recipe's gate rule
   gate_radius: 0.5
-  start_gate: random
-  start_pose_prob: 0.2         # take-offs from each track's start pose, as a race begins
   obs_relative_gate: true
-  obs_next_next_gate: true
-  obs_gate_frame: true
-  obs_body_velocity: true
 reward:
-  progress: 1.0
-  orientation: -0.2
-  crash: -5.0
   alive: 0.0                   # as race_splits: on split_s-scale legs a +0.1 alive bonus made holding
                                # short of a gate worth more than passing it (BENCHMARKS.md)
-  gate_bonus: 5.0
-ppo:
-  learning_rate: 1.0e-3
-  schedule: adaptive
-  num_learning_epochs: 5
-  num_mini_batches: 16         # as race_circle: enough gradient steps to leave the hover optimum
-  entropy_coef: 0.005
 policy:
-  distribution: beta           # as the other race tasks: the deterministic policy flies what training saw
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]
-  init_std: 1.0
-  obs_normalization: true      # metres of corners and m/s of velocity side by side
 runner:
-  num_steps_per_env: 24
   # 600, not 400: at 400 seed 1 had not converged (level-3 success 0.47) and crashed into the floor
   # in 70% of the split_s random starts; at 600 every seed meets the zero-shot bar (BENCHMARKS.md).
   max_iterations: 600
   save_interval: 50
+  goal_crash_rate: null        # no goal: the bar is the zero-shot evaluation on circle and split_s
+  goal_gates_passed: null

@@ -5,13 +5,8 @@
 # body-frame velocity. Progress along the course is the main reward, as in the recipe; the
 # attitude penalty is off: a racer has to bank and yaw round the course. Seed 0's final
 # checkpoint laps in 5.20-5.22 s (5.42 s from the start pose, 100/100 perturbed starts; BENCHMARKS.md).
-task: race
-num_envs: 4096
-seed: 0
+base: race_splits_plane
 vehicle: racer5
-sim:
-  physics_dt: 0.005
-  substeps: 4
 termination:
   episode_length_s: 10.0       # 500 steps
 controller:
@@ -20,36 +15,14 @@ controller:
   f_des_g_range: [0.0, 4.5]    # thrust-to-weight 4.61
   rate_limit_rad_s: [10.0, 10.0, 4.0]  # the Agilicious quad's body-rate bounds (racer5.yaml sources)
 race:
-  track: split_s
-  gate_mode: plane
-  gate_border: 0.1
-  start_gate: random
-  start_pose_prob: 0.2
   obs_relative_gate: true
-  obs_next_next_gate: true
-  obs_gate_frame: true
-  obs_body_velocity: true
 reward:
-  progress: 1.0
   orientation: 0.0
   crash: -10.0
-  alive: 0.0
-  gate_bonus: 5.0
-ppo:
-  learning_rate: 1.0e-3
-  schedule: adaptive
-  num_learning_epochs: 5
-  num_mini_batches: 16
-  entropy_coef: 0.005
 policy:
-  distribution: beta           # as race_circle: the deterministic policy flies what training saw
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]
-  init_std: 1.0
-  obs_normalization: true
 runner:
-  num_steps_per_env: 24
   max_iterations: 400
   save_interval: 50
-  goal_crash_rate: 0.05
   goal_gates_passed: 7.0       # a lap (7 gates) per 10 s episode, on average
