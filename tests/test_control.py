@@ -15,15 +15,25 @@ from warpquad.control import ControllerConfig
 
 def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.ndarray, action: np.ndarray):
     """One substep of the controller kernel (action decoding, rate loop, mixer)."""
+    from warpquad.buffers import PerEnv
     from warpquad.control import ctbr_controller, ctbr_params
-    from warpquad.randomize import AirframeArrays
+    from warpquad.randomize import Airframe, ControllerState
     from warpquad.sim import Shard
 
     n = qpos.shape[0]
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device="cpu")
-    motor = wp.zeros((n, 4), dtype=float, device="cpu")
     model = mjw.put_model(vehicle.mjm)
-    airframe = AirframeArrays(n, 0, wp.zeros(n, dtype=int, device="cpu"), model, per_world=False)
+    with wp.ScopedDevice("cpu"):
+        rows = {f: (lambda s, f=f: getattr(model, f)) for f in ("body_mass", "body_subtreemass", "body_inertia")}
+        airframe = PerEnv(Airframe, n, ones=("thrust_scale", "tau_scale", "kp_scale"), per_shard=rows)
+        state = PerEnv(
+            ControllerState,
+            n,
+            shapes={"motor_commands": (4,), "action_history": (1, 4)},
+            ones=("thrust_gain",),
+            given={"episode_length": wp.zeros(n, dtype=int)},
+        )
+    shard = Shard(0, n, model, None, True)
     wp.launch(
         ctbr_controller,
         n,
@@ -32,12 +42,13 @@ def _run_controller(vehicle, ctrl: ControllerConfig, qpos: np.ndarray, qvel: np.
             wp.array(qpos.astype(np.float32), device="cpu"),
             wp.array(qvel.astype(np.float32), device="cpu"),
             wp.array(action.astype(np.float32), device="cpu"),
-            airframe.view(Shard(0, n, model, None, True)),
+            airframe.view(shard),
+            state.view(shard),
         ],
-        outputs=[xfrc, motor],
+        outputs=[xfrc],
         device="cpu",
     )
-    return xfrc.numpy()[:, vehicle.body_id], motor.numpy()
+    return xfrc.numpy()[:, vehicle.body_id], state.arrays["motor_commands"].numpy()
 
 
 def test_controller_matches_numpy(cf2):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import shutil
 import subprocess
 from pathlib import Path
@@ -16,7 +15,7 @@ from torch import nn
 
 import warpquad
 from warpquad.errors import ConfigError
-from warpquad.export_c import export_c, observation_layout
+from warpquad.export_c import export_c
 from warpquad.tasks import load_task_config
 from warpquad.tasks.race import RaceConfig
 from warpquad.training import make_runner
@@ -129,15 +128,21 @@ def test_unsupported_layer_is_a_config_error(tmp_path):
         export_c(nn.Sequential(nn.Linear(5, 4)), cfg, tmp_path, "x.pt")
 
 
-def test_race_layout_matches_num_obs():
-    """Every combination of the race's observation flags: the layout has num_obs slots."""
+def test_race_kernel_writes_every_slot_of_the_layout():
+    """Width test of RACE_SLOTS: with each observation flag alone, none and all, the observation
+    has num_obs columns, and the reset kernel writes every one of them (NaN-filled before)."""
     flags = [f.name for f in dataclasses.fields(RaceConfig) if f.type in (bool, "bool") and f.name.startswith("obs_")]
-    for values in itertools.product([False, True], repeat=len(flags)):
-        overrides = [f"race.{k}={str(v).lower()}" for k, v in zip(flags, values, strict=True)]
-        cfg = load_task_config("race_circle", overrides)
-        assert sum(len(g.components) for g in observation_layout(cfg)) == cfg.race.num_obs, values
+    combos = [dict.fromkeys(flags, False), dict.fromkeys(flags, True)] + [{f: True} for f in flags]
+    for on in combos:
+        overrides = {f"race__{k}": v for k, v in on.items()}
+        env = warpquad.make_env("race_circle", num_envs=8, **overrides)
+        assert env.num_obs == env.cfg.race.num_obs == env.view.obs.shape[1], on
+        env.view.obs.fill_(float("nan"))
+        env.reset()
+        assert torch.isfinite(env.view.obs).all(), on
     cfg = load_task_config("race_circle", ["race.obs_next_next_gate=true", "race.obs_gate_orientation=true"])
-    assert [g.name for g in observation_layout(cfg)] == ["POS", "QUAT", "VEL", "RATE", "GATE", "NEXT_GATE", "GATE_QUAT"]
+    names = [s.c_name or s.name.upper() for s in cfg.observation()]
+    assert names == ["POS", "QUAT", "VEL", "RATE", "GATE", "NEXT_GATE", "GATE_QUAT"]
 
 
 def test_header_documents_thrust_adaptation(tmp_path):

@@ -22,7 +22,7 @@ from warpquad.gates import (
     classify_crossing,
     crossing_point,
     detect_gate_crossings,
-    gate_table,
+    track_table,
 )
 from warpquad.tracks import Gate, Track
 
@@ -196,7 +196,7 @@ def test_gate_between_steps_is_not_skipped(plane_env, y, event):
     start = [2.95, y, 1.0]
     _segment(env, start, start, target=1)  # a quiet step at the start: prev_pos there, no event
     s = env.sim.whole
-    r, rb = env.race_params(), env.race_buffers(s)
+    r, rb = env.race_params, env.race_buffers.view(s)
     path = [[3.05, y, 1.0], [3.05, 1.2, 1.0], [2.95, 1.2, 1.0], start]
     for p in path[:-1]:  # as the substeps' control launches do (the step kernel tests the last)
         env.view.qpos[:, :3] = torch.tensor(p)
@@ -212,7 +212,7 @@ def test_gate_between_steps_is_not_skipped(plane_env, y, event):
 
 def test_plane_gates_test_every_substep(track_path, monkeypatch):
     """The wiring: one crossing launch per physics substep in plane mode, none in sphere mode."""
-    from warpquad.tasks import race
+    from warpquad.tasks.race import env as race
 
     calls = []
     real = race.detect_gate_crossings
@@ -376,7 +376,7 @@ def test_gate_events_match_numpy():
     ]
     track = Track(gates=gates)
     border = 0.2
-    table = gate_table(track, border, 0.0)
+    table = track_table(track, border, 0.0)
     centre = np.array([g.position for g in gates])
     half = np.array([g.size for g in gates]) / 2
     # Segments through the neighbourhood of a random gate, so that most cross some plane.

@@ -396,8 +396,8 @@ def test_resume_continues_the_curriculum(tmp_path):
         ({"race.generator": [{"num_tracks": 2}]}, "race.track/generator'"),
         ({"race.track": None, "race.tracks": ["circle"], "race.generator": [{}]}, "race.tracks/generator'"),
         ({"race.track": None, "race.generator": [{"speed": 3}]}, "unknown config key 'race.generator[0].speed'"),
-        ({"race.track": None, "race.generator": [{"n_gates": [1, 2]}]}, "'race.generator.n_gates'"),
-        ({"race.track": None, "race.generator": [{"num_tracks": 0}]}, "'race.generator.num_tracks'"),
+        ({"race.track": None, "race.generator": [{"n_gates": [1, 2]}]}, "'race.generator[0].n_gates'"),
+        ({"race.track": None, "race.generator": [{"num_tracks": 0}]}, "'race.generator[0].num_tracks'"),
         ({"race.curriculum": "hardest"}, "choose from"),
         ({"race.curriculum_interval": 0}, "'race.curriculum_interval'"),
     ],
@@ -488,6 +488,6 @@ def test_one_track_from_the_list_flies_like_the_single_track(task):
         torch.testing.assert_close(obs[0], obs[1], rtol=0, atol=0)
         torch.testing.assert_close(out[0][1], out[1][1], rtol=0, atol=0)
         torch.testing.assert_close(out[0][2], out[1][2], rtol=0, atol=0)
-    np.testing.assert_array_equal(base._rng.numpy(), listed._rng.numpy())
+    np.testing.assert_array_equal(base.view.rng.numpy(), listed.view.rng.numpy())
     assert (listed.track_index == 0).all() and base.num_gates == listed.num_gates
     assert "Curriculum/level_0_success" not in base.episode_stats()

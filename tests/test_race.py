@@ -210,7 +210,8 @@ def test_start_pose_share_of_random_starts():
 
 def test_body_rate_penalty_is_the_weighted_rate_norm():
     """The reward of a spinning drone differs from the same env without the penalty by exactly
-    w |omega| of the state after the step, and the term has its own per-episode log."""
+    w |omega| of the state after the step, and the term has its own per-episode log (as every
+    term of the reward section has, weighted or not)."""
     rewards, rates = [], []
     for w in (0.0, -0.1):
         env = warpquad.make_env("race_circle", num_envs=16, device="cpu", reward__body_rate=w)
@@ -223,7 +224,7 @@ def test_body_rate_penalty_is_the_weighted_rate_norm():
         rewards.append(r.numpy().copy())
         rates.append(np.linalg.norm(env.view.qvel[:, 3:6].numpy(), axis=1))
         keys = {m.key for m in env.metrics}
-        assert ("Episode_Reward/body_rate" in keys) == (w != 0.0)
+        assert "Episode_Reward/body_rate" in keys
     np.testing.assert_allclose(rates[0], rates[1], atol=1e-6)
     assert rates[1].min() > 0.3
     np.testing.assert_allclose(rewards[1] - rewards[0], -0.1 * rates[1], atol=1e-5)

@@ -14,11 +14,12 @@ from warpquad.errors import ConfigError
 from warpquad.trackgen import (
     TrackGenConfig,
     generate_track,
+    main,
     preset,
     split_s_pairs,
     track_limits_report,
 )
-from warpquad.tracks import Track, load_track, main, save_track
+from warpquad.tracks import Track, load_track, save_track
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = [("cf2", True), ("cf2", False), ("racer", True), ("racer", False)]
@@ -208,7 +209,7 @@ def test_report_measures_the_shipped_tracks() -> None:
 )
 def test_invalid_config_names_the_key(field: str, value: object, key: str) -> None:
     with pytest.raises(ConfigError, match=f"'{key}'") as e:
-        TrackGenConfig(**{field: value})
+        preset("cf2", **{field: value})
     assert "\n" not in str(e.value)
 
 
