@@ -11,6 +11,7 @@ import torch
 import warp as wp
 
 import warpquad
+from warpquad.buffers import PerEnv
 from warpquad.errors import ConfigError
 from warpquad.gates import (
     CROSS_BACKWARD,
@@ -21,9 +22,11 @@ from warpquad.gates import (
     GATE_PASS,
     classify_crossing,
     crossing_point,
-    detect_gate_crossings,
     track_table,
 )
+from warpquad.sim import Shard
+from warpquad.tasks.race.env import detect_gate_crossings
+from warpquad.tasks.race.types import RaceBuffers
 from warpquad.tracks import Gate, Track
 
 LEVEL = [1.0, 0.0, 0.0, 0.0]
@@ -200,7 +203,7 @@ def test_gate_between_steps_is_not_skipped(plane_env, y, event):
     path = [[3.05, y, 1.0], [3.05, 1.2, 1.0], [2.95, 1.2, 1.0], start]
     for p in path[:-1]:  # as the substeps' control launches do (the step kernel tests the last)
         env.view.qpos[:, :3] = torch.tensor(p)
-        detect_gate_crossings(r.gates, s.data.qpos, rb.target_gate, rb.gate_offset, rb.prev_pos, rb.gate_event)
+        detect_gate_crossings(r.gates, s.data.qpos, rb)
     assert (env.view.gate_event == int(event)).all()
     env.view.qpos[:, :3] = torch.tensor(path[-1])
     env.post_physics()
@@ -387,16 +390,13 @@ def test_gate_events_match_numpy():
     qpos = np.zeros((n, 7))
     qpos[:, :3] = p1
     qpos[:, 3] = 1.0
-    prev = wp.array(p0, dtype=wp.vec3)
-    event = wp.zeros(n, dtype=int)
-    detect_gate_crossings(
-        table,
-        wp.array(qpos, dtype=float),
-        wp.array(target, dtype=int),
-        wp.zeros((n, 1), dtype=wp.vec3),
-        prev,
-        event,
-    )
+    with wp.ScopedDevice("cpu"):
+        level_stats = wp.zeros(1, dtype=float)
+        rb = PerEnv(RaceBuffers, n, shapes={"gate_offset": (1,)}, per_shard={"level_stats": lambda s: level_stats})
+    rb.arrays["prev_pos"].assign(p0.astype(np.float32))
+    rb.arrays["target_gate"].assign(target.astype(np.int32))
+    detect_gate_crossings(table, wp.array(qpos, dtype=float, device="cpu"), rb.view(Shard(0, n, None, None, True)))
+    event = rb.arrays["gate_event"]
     want = np.zeros(n, dtype=int)
     clear = np.ones(n, dtype=bool)
     conj = quats * np.array([1, -1, -1, -1])
@@ -411,7 +411,7 @@ def test_gate_events_match_numpy():
     got = event.numpy()
     np.testing.assert_array_equal(got[clear], want[clear])
     assert (want & int(GATE_PASS)).any() and (want & int(GATE_CRASH)).any() and (want == 0).any()
-    np.testing.assert_allclose(prev.numpy(), p1, atol=1e-6)  # the next segment starts here
+    np.testing.assert_allclose(rb.arrays["prev_pos"].numpy(), p1, atol=1e-6)  # the next segment starts here
 
 
 # -- observations ----------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 """Oriented rectangular gates: the device-side table of one or many tracks, gate-frame geometry,
-and the `gate_crossing` kernel that tests each physics substep's segment against every gate.
+and `segment_gate_event`, the test of one physics substep's segment against every gate (the race
+task's `gate_crossing` kernel runs it each substep).
 
 A gate's frame has its origin at the centre of the opening and its +x axis along the direction
 of travel; the opening spans |y| <= width/2, |z| <= height/2 in its x = 0 plane, surrounded by a
@@ -184,49 +185,3 @@ def segment_gate_event(
             | wp.where(c == CROSS_OPENING and k == target, GATE_PASS, 0)
         )
     return event
-
-
-@wp.kernel
-def gate_crossing(
-    # Model:
-    gates: TrackTable,
-    # Data in:
-    qpos_in: wp.array2d(dtype=float),
-    track_in: wp.array(dtype=int),
-    target_gate_in: wp.array(dtype=int),
-    gate_offset_in: wp.array2d(dtype=wp.vec3),
-    # Data in and out:
-    prev_pos_io: wp.array(dtype=wp.vec3),
-    gate_event_io: wp.array(dtype=int),
-):
-    """The segment from `prev_pos` to the current position against every gate of the env's track:
-    or the event into `gate_event` (the task's step kernel consumes it) and move `prev_pos` to the
-    current position."""
-    worldid = wp.tid()
-    pos = wp.vec3(qpos_in[worldid, 0], qpos_in[worldid, 1], qpos_in[worldid, 2])
-    event = segment_gate_event(
-        worldid, gates, gate_offset_in, track_in[worldid], target_gate_in[worldid], prev_pos_io[worldid], pos
-    )
-    gate_event_io[worldid] = gate_event_io[worldid] | event
-    prev_pos_io[worldid] = pos
-
-
-def detect_gate_crossings(
-    gates: TrackTable,
-    qpos: wp.array,
-    target_gate: wp.array,
-    gate_offset: wp.array,
-    prev_pos: wp.array,
-    gate_event: wp.array,
-    track: wp.array | None = None,
-) -> None:
-    """Launch `gate_crossing` over the worlds of `qpos` (a shard's views: the per-env arrays too).
-    `track`: each env's track index; None (a one-track table outside a captured step) is track 0."""
-    if track is None:
-        track = wp.zeros(qpos.shape[0], dtype=int, device=qpos.device)
-    wp.launch(
-        gate_crossing,
-        qpos.shape[0],
-        inputs=[gates, qpos, track, target_gate, gate_offset],
-        outputs=[prev_pos, gate_event],
-    )

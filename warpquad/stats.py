@@ -17,6 +17,8 @@ import numpy as np
 import torch
 import warp as wp
 
+from warpquad.buffers import fill
+
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
 
@@ -174,21 +176,28 @@ def shard_min(step: wp.array(dtype=float), num_shards: int, k: int, start: float
     return best
 
 
+@wp.struct
+class StatsArrays:
+    """The arrays of `EpisodeStats` that `fold_step` reads and writes."""
+
+    metric_num: wp.array(dtype=int)  # per metric: the Stat it sums
+    metric_den: wp.array(dtype=int)  # per metric: the Stat it divides by (-1: none)
+    step: wp.array(dtype=float)  # the step's blocks, one per shard (cleared by the fold)
+    totals: wp.array(dtype=float)  # the run totals since the last clear
+    log: wp.array(dtype=float)  # per metric: the value of extras["log"]
+
+
 @wp.kernel
 def fold_step(
     # Model:
     num_shards: int,
-    metric_num: wp.array(dtype=int),
-    metric_den: wp.array(dtype=int),
-    # Data in and out:
-    step_io: wp.array(dtype=float),
-    totals_io: wp.array(dtype=float),
-    # Data out:
-    log_out: wp.array(dtype=float),
+    # Statistics (the step's blocks in and out, totals in and out, log out):
+    st: StatsArrays,
 ):
-    """After every env step (one thread): the step's metrics into `log_out`, the step's sums added
+    """After every env step (one thread): the step's metrics into `log`, the step's sums added
     to the run totals, the step's blocks cleared. A mean keeps its last value through steps that
     counted nothing for it (no episode ended, no lap was flown); a sum is the step's own."""
+    metric_num, metric_den, step_io, totals_io, log_out = st.metric_num, st.metric_den, st.step, st.totals, st.log
     for i in range(metric_num.shape[0]):
         if metric_num[i] == BEST_LAP_INDEX:
             best = shard_min(step_io, num_shards, BEST_LAP_INDEX, NO_LAP)
@@ -260,8 +269,9 @@ class EpisodeStats:
             self.step = wp.zeros(num_shards * NUM_STATS, dtype=float)
             self.totals = wp.zeros(NUM_STATS, dtype=float)
             self.log = wp.zeros(len(metrics), dtype=float)
-            self._num = wp.array([int(m.num) for m in metrics], dtype=int)
-            self._den = wp.array([-1 if m.den is None else int(m.den) for m in metrics], dtype=int)
+            num = wp.array([int(m.num) for m in metrics], dtype=int)
+            den = wp.array([-1 if m.den is None else int(m.den) for m in metrics], dtype=int)
+        self._arrays = fill(StatsArrays, self, metric_num=num, metric_den=den)
         self.totals_t = wp.to_torch(self.totals)
         self.log_t = wp.to_torch(self.log)
         self.clear()
@@ -273,8 +283,7 @@ class EpisodeStats:
 
     def launch_fold(self) -> None:
         """Fold the step's blocks into the log values and the totals (one thread; in the graph)."""
-        metrics = [self.num_shards, self._num, self._den]
-        wp.launch(fold_step, 1, inputs=metrics, outputs=[self.step, self.totals, self.log])
+        wp.launch(fold_step, 1, inputs=[self.num_shards, self._arrays])
 
     def log_dict(self) -> StepLog:
         """The step's `extras["log"]`: a copy of the log values, so a logger that keeps them per

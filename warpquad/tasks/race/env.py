@@ -8,7 +8,7 @@ from warpquad.buffers import fill
 from warpquad.curriculum import Curriculum
 from warpquad.env import EnvBuffers
 from warpquad.errors import ConfigError
-from warpquad.gates import detect_gate_crossings, track_table
+from warpquad.gates import TrackTable, segment_gate_event, track_table
 from warpquad.observation import columns
 from warpquad.sim import Shard
 from warpquad.stats import DISTANCE_METRICS, EPISODE_METRICS, GATE_METRICS
@@ -23,6 +23,33 @@ from warpquad.tracks import Track, load_track
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def gate_crossing(
+    # Model:
+    gates: TrackTable,
+    # Data in:
+    qpos_in: wp.array2d(dtype=float),
+    # Race buffers (prev_pos and gate_event in and out):
+    rb: RaceBuffers,
+):
+    """Plane gates, before every physics substep: the segment from `prev_pos` to the current
+    position against every gate of the env's track; the event is or-ed into `gate_event` (race_step
+    consumes it) and `prev_pos` moves to the current position."""
+    worldid = wp.tid()
+    pos = wp.vec3(qpos_in[worldid, 0], qpos_in[worldid, 1], qpos_in[worldid, 2])
+    target = rb.target_gate[worldid]
+    event = segment_gate_event(
+        worldid, gates, rb.gate_offset, rb.track_index[worldid], target, rb.prev_pos[worldid], pos
+    )
+    rb.gate_event[worldid] = rb.gate_event[worldid] | event
+    rb.prev_pos[worldid] = pos
+
+
+def detect_gate_crossings(gates: TrackTable, qpos: wp.array, rb: RaceBuffers) -> None:
+    """Launch `gate_crossing` over the worlds of `qpos` (a shard's: `rb` its views too)."""
+    wp.launch(gate_crossing, qpos.shape[0], inputs=[gates, qpos, rb])
 
 
 @wp.kernel
@@ -119,10 +146,7 @@ class RaceEnv(QuadEnv):
         super()._launch_control(s)
         if self.plane_gates:
             # Before this substep's physics: the previous substep's segment (race_step tests the last).
-            rb = self.race_buffers.view(s)
-            detect_gate_crossings(
-                self._gates, s.data.qpos, rb.target_gate, rb.gate_offset, rb.prev_pos, rb.gate_event, rb.track_index
-            )
+            detect_gate_crossings(self._gates, s.data.qpos, self.race_buffers.view(s))
 
     # -- tracks and curriculum ---------------------------------------------------------------
 
