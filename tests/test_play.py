@@ -54,6 +54,8 @@ def test_play_writes_metrics_recording_and_exports(hover_checkpoint, tmp_path):
     assert rrd.is_file() and rrd.stat().st_size > 1000
     exported = hover_checkpoint.parent / "exported"
     assert (exported / "policy.onnx").is_file()
+    layout = (exported / "observation.txt").read_text().splitlines()
+    assert "13 floats" in layout[0] and layout[1].startswith("obs[0..2]") and layout[-1].startswith("obs[10..12]")
     # The TorchScript policy is the deterministic policy.
     jit = torch.jit.load(str(exported / "policy.pt"))
     lp = load_policy(hover_checkpoint, 4, "cpu")

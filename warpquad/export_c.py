@@ -22,6 +22,7 @@ from torch import nn
 
 from warpquad.config import TaskConfig
 from warpquad.errors import ConfigError
+from warpquad.observation import describe
 from warpquad.tasks.cartpole import CartpoleTaskConfig
 from warpquad.tasks.quad import QuadTaskConfig
 from warpquad.tasks.race import RaceTaskConfig
@@ -349,12 +350,7 @@ def export_c(actor: nn.Module, cfg: TaskConfig, out_dir: str | Path, checkpoint:
         "",
         f"Observation: {code.n_in} floats, SI units:",
     ]
-    start = 0
-    for g in groups:
-        n = g.width
-        where = f"obs[{start}]" if n == 1 else f"obs[{start}..{start + n - 1}]"
-        doc.append(f"  {where:<12} {g.c_name or g.name.upper()}: {g.doc}")
-        start += n
+    doc += [f"  {line}" for line in describe(groups)]
     doc += ["", *action_doc]
     header = [
         "/*",

@@ -56,6 +56,16 @@ def width(slots: Sequence[Slot]) -> int:
     return sum(s.width for s in slots)
 
 
+def describe(slots: Sequence[Slot]) -> list[str]:
+    """One line per slot: its columns, C name and meaning (`obs[13..15] GATE: ...`)."""
+    lines, start = [], 0
+    for s in slots:
+        where = f"obs[{start}]" if s.width == 1 else f"obs[{start}..{start + s.width - 1}]"
+        lines.append(f"{where:<12} {s.c_name or s.name.upper()}: {s.doc}")
+        start += s.width
+    return lines
+
+
 def columns_struct(name: str, slots: Sequence[Slot], module: str) -> Any:
     """A `wp.struct` with one int per slot: the column at which the slot starts (-1: not observed)."""
     cls = types.new_class(name, (), {}, lambda ns: ns.update(__annotations__={s.name: int for s in slots}))

@@ -164,10 +164,17 @@ def _record(recorder, env: WarpEnv, t: int, action: torch.Tensor, reward: float,
 
 
 def export(lp: LoadedPolicy) -> list[Path]:
-    """Write TorchScript, ONNX and C99 policies (observation normaliser included) beside the checkpoint."""
+    """Write TorchScript, ONNX and C99 policies (observation normaliser included) beside the
+    checkpoint, and `observation.txt`: what each input column of them is."""
     from warpquad.export_c import export_c
+    from warpquad.observation import describe
 
     out = lp.checkpoint.parent / "exported"
     lp.runner.export_policy_to_jit(str(out), "policy.pt")
     lp.runner.export_policy_to_onnx(str(out), "policy.onnx")
-    return [out / "policy.pt", out / "policy.onnx", *export_c(lp.policy, lp.cfg, out, lp.checkpoint)]
+    layout = out / "observation.txt"
+    slots = lp.cfg.observation()
+    n = sum(s.width for s in slots)
+    head = f"Observation of task '{lp.cfg.task}' ({n} floats, SI units), the input of every export:"
+    layout.write_text("\n".join([head, *describe(slots)]) + "\n")
+    return [out / "policy.pt", out / "policy.onnx", layout, *export_c(lp.policy, lp.cfg, out, lp.checkpoint)]
