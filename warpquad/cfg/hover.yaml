@@ -2,12 +2,16 @@
 # Select one of the three targets with --set hover.target_index=1 (or 2).
 task: hover
 num_envs: 4096
-# Per-device settings, chosen by measured time to threshold (BENCHMARKS.md): on 2 CPU cores a
-# 1,024-env batch reaches the goal in 42 s (median of 3 seeds) against 114-160 s for 4,096,
-# because the PPO update costs per sample there and a smaller batch makes more updates per sample.
+# Per-device settings, chosen by measured time to threshold (BENCHMARKS.md, bench/sweep.py): on 2
+# CPU cores the PPO update costs per sample, so a smaller batch makes more updates per sample:
+# 1,024 envs reached the goal in 45.3 s (median of 3 seeds) against 114-160 s for 4,096, and 512
+# envs with a KL target of 0.02 (bigger adaptive steps) in 28.0 s. 200 iterations of 512 envs are
+# the 2.46M env steps of 100 of 1,024 (the slowest seed reached the goal at iteration 121).
 devices:
   cpu:
-    num_envs: 1024
+    num_envs: 512
+    ppo.desired_kl: 0.02
+    runner.max_iterations: 200
 seed: 0
 vehicle: cf2
 sim:
