@@ -2,6 +2,8 @@
 # opening, tested on every physics substep; the 0.1 m frames of all gates are crashes. The
 # policy also sees the next two gates' corners in its body frame and its body-frame velocity.
 base: race_circle
+devices:
+  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
 race:
   gate_mode: plane
   gate_border: 0.1

@@ -12,6 +12,8 @@
 # race_circle_plane's observation (gates relative to the drone, see below) with the recipe's
 # sphere gate rule and race_splits' reward.
 base: race_circle_plane
+devices:
+  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
 race:
   track: null                  # the generator's tracks instead
   generator:
