@@ -141,7 +141,7 @@ def test_race_kernel_writes_every_slot_of_the_layout():
         env.reset()
         assert torch.isfinite(env.view.obs).all(), on
     cfg = load_task_config("race_circle", ["race.obs_next_next_gate=true", "race.obs_gate_orientation=true"])
-    names = [s.c_name or s.name.upper() for s in cfg.observation()]
+    names = [s.c_prefix for s in cfg.observation()]
     assert names == ["POS", "QUAT", "VEL", "RATE", "GATE", "NEXT_GATE", "GATE_QUAT"]
 
 

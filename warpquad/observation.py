@@ -41,14 +41,21 @@ class Slot:
         return len(self.components)
 
     @property
+    def c_prefix(self) -> str:
+        return self.c_name or self.name.upper()
+
+    @property
     def c_names(self) -> list[str]:
-        prefix = self.c_name or self.name.upper()
-        return [prefix + c for c in self.components]
+        return [self.c_prefix + c for c in self.components]
+
+    def on(self, flags: Any) -> bool:
+        """Whether the slot is observed under the boolean attributes of `flags` (a config section)."""
+        return all(getattr(flags, f) for f in self.flags)
 
 
 def active(slots: Sequence[Slot], flags: Any = None) -> list[Slot]:
     """The slots observed when the boolean attributes of `flags` (a config section) are as set."""
-    return [s for s in slots if all(getattr(flags, f) for f in s.flags)]
+    return [s for s in slots if s.on(flags)]
 
 
 def width(slots: Sequence[Slot]) -> int:
@@ -61,7 +68,7 @@ def describe(slots: Sequence[Slot]) -> list[str]:
     lines, start = [], 0
     for s in slots:
         where = f"obs[{start}]" if s.width == 1 else f"obs[{start}..{start + s.width - 1}]"
-        lines.append(f"{where:<12} {s.c_name or s.name.upper()}: {s.doc}")
+        lines.append(f"{where:<12} {s.c_prefix}: {s.doc}")
         start += s.width
     return lines
 
@@ -79,7 +86,7 @@ def columns(struct: Any, slots: Sequence[Slot], flags: Any) -> Any:
     out = struct()
     col = 0
     for s in slots:
-        on = all(getattr(flags, f) for f in s.flags)
+        on = s.on(flags)
         setattr(out, s.name, col if on else -1)
         col += s.width if on else 0
     return out

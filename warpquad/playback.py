@@ -167,14 +167,13 @@ def export(lp: LoadedPolicy) -> list[Path]:
     """Write TorchScript, ONNX and C99 policies (observation normaliser included) beside the
     checkpoint, and `observation.txt`: what each input column of them is."""
     from warpquad.export_c import export_c
-    from warpquad.observation import describe
+    from warpquad.observation import describe, width
 
     out = lp.checkpoint.parent / "exported"
     lp.runner.export_policy_to_jit(str(out), "policy.pt")
     lp.runner.export_policy_to_onnx(str(out), "policy.onnx")
     layout = out / "observation.txt"
     slots = lp.cfg.observation()
-    n = sum(s.width for s in slots)
-    head = f"Observation of task '{lp.cfg.task}' ({n} floats, SI units), the input of every export:"
+    head = f"Observation of task '{lp.cfg.task}' ({width(slots)} floats, SI units), the input of every export:"
     layout.write_text("\n".join([head, *describe(slots)]) + "\n")
     return [out / "policy.pt", out / "policy.onnx", layout, *export_c(lp.policy, lp.cfg, out, lp.checkpoint)]
