@@ -6,11 +6,15 @@ perturbation set replaces the checkpoint's `randomize:` section (so a policy tra
 randomisation is judged on the same vehicles as one trained without), and may switch the motor
 model on; it is a name from `PERTURBATIONS` or a YAML file with `randomize:` / `controller:`
 sections.
+
+`evaluate_tracks` runs the start-pose evaluation on a list of tracks (names, files or folders of
+them), one row per track, with the lap time over a specialist checkpoint's where one is given.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import json
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import fields
 from pathlib import Path
 
@@ -19,8 +23,9 @@ import torch
 from warpquad.config import TaskConfig
 from warpquad.errors import ConfigError
 from warpquad.randomize import RandomizeConfig
-from warpquad.schema import read_yaml
+from warpquad.schema import TRACK_DIR, read_yaml
 from warpquad.tasks.race import RaceEnv
+from warpquad.tracks import load_track
 
 # name -> overrides, given the checkpoint's config (the delay is a time, the policy rate may vary).
 PERTURBATIONS: dict[str, Callable[[TaskConfig], list[str]]] = {
@@ -173,3 +178,162 @@ def _rate_by_first_gate(first_gate: torch.Tensor, crashed: torch.Tensor) -> dict
     starts = torch.bincount(first_gate)
     crashes = torch.bincount(first_gate[crashed], minlength=starts.numel())
     return {g: round(float(crashes[g] / starts[g]), 3) for g in range(starts.numel()) if int(starts[g]) > 0}
+
+
+# -- evaluation on a list of tracks ---------------------------------------------------------------
+
+
+def expand_tracks(specs: Iterable[str]) -> list[str]:
+    """Track names and YAML paths as given, each folder replaced by its *.yaml / *.yml files
+    (sorted by name), so that a shipped test set is one argument; an empty folder is an error."""
+    out: list[str] = []
+    for spec in specs:
+        p = Path(spec)
+        if p.is_dir():
+            files = sorted(f for f in p.iterdir() if f.suffix in (".yaml", ".yml") and f.is_file())
+            if not files:
+                raise ConfigError(f"track folder '{spec}' holds no *.yaml track files")
+            out += [str(f) for f in files]
+        else:
+            out.append(spec)
+    return out
+
+
+def track_overrides(track: str) -> list[str]:
+    """The overrides of `play.py --track`: this one track replaces whatever the policy trained on
+    (one track, a list or generated ones). The value is quoted so that any path reads as a string."""
+    return [f"race.track={json.dumps(track)}", "race.tracks=[]", "race.generator=[]"]
+
+
+def lap_ratio(generalist_s: float | None, specialist_s: float | None) -> float | None:
+    """Generalist's lap time over the specialist's (> 1: slower); None where either flew no lap."""
+    if generalist_s is None or specialist_s is None or specialist_s <= 0.0:
+        return None
+    return generalist_s / specialist_s
+
+
+def _track_key(spec: str) -> str:
+    """One key per track file, so that a name and its path share a cached evaluation."""
+    p = Path(spec)
+    if p.suffix not in (".yaml", ".yml"):
+        p = TRACK_DIR / f"{spec}.yaml"
+    return str(p.resolve())
+
+
+def _race_checkpoint(path: str | Path, role: str) -> None:
+    """Refuse a missing or non-race checkpoint before any env is built."""
+    from warpquad.training import checkpoint_config, load_checkpoint
+
+    path = Path(path)
+    task = checkpoint_config(path, load_checkpoint(path)).task
+    if task != "race":
+        raise ConfigError(f"{role} {path} is a '{task}' checkpoint: track evaluation needs a race checkpoint")
+
+
+_ROW_KEYS = (
+    "success_rate",
+    "gates_per_episode",
+    "crash_rate",
+    "laps_per_episode",
+    "lap_time_mean_s",
+    "lap_time_best_s",
+    "max_speed_m_s",
+)
+
+
+def evaluate_tracks(
+    checkpoint: str | Path,
+    tracks: Iterable[str],
+    device: str,
+    episodes: int = 100,
+    overrides: list[str] | None = None,
+    specialists: Mapping[str, str | Path] | None = None,
+    episode_s: float | None = None,
+) -> dict:
+    """`evaluate(..., start='pose')` of a checkpoint on each track in turn (one batch per track),
+    with, where `specialists` names a checkpoint for the track, that specialist's lap times on the
+    same track under the same protocol and the ratio of the two.
+
+    tracks: names, YAML paths or folders of YAML files (see `expand_tracks`). specialists: track
+    name (its `name:`, or the file's stem, or the spec as given) -> checkpoint. episode_s: sets
+    termination.episode_length_s (a split-S lap from the start pose takes longer than the default
+    8 s episode). Every evaluation is cached by (checkpoint, track file), so a specialist is flown
+    once per track. Returns {"rows": one dict per track, "summary": their means and the worst
+    track, and the settings}. The ratio is of best laps: a mean would depend on how many laps each
+    policy flew, since the first lap from the start pose includes the take-off."""
+    if episodes < 1:
+        raise ConfigError(f"episodes must be >= 1, got {episodes}")
+    if episode_s is not None and not episode_s > 0:
+        raise ConfigError(f"episode_s must be > 0, got {episode_s}")
+    specs = expand_tracks(tracks)
+    if not specs:
+        raise ConfigError("no track to evaluate")
+    loaded = [load_track(s) for s in specs]  # unknown or invalid tracks fail before any flight
+    specialists = dict(specialists or {})
+    names = {k for s, t in zip(specs, loaded, strict=True) for k in (t.name, Path(s).stem, s)}
+    unmatched = sorted(set(specialists) - names)
+    if unmatched:
+        known = ", ".join(t.name for t in loaded)
+        raise ConfigError(f"specialist '{unmatched[0]}' matches no evaluated track (tracks: {known})")
+    _race_checkpoint(checkpoint, "checkpoint")
+    for ckpt in dict.fromkeys(specialists.values()):
+        _race_checkpoint(ckpt, "specialist")
+
+    extra = list(overrides or [])
+    tail = [] if episode_s is None else [f"termination.episode_length_s={episode_s}"]
+    cache: dict[tuple[str, str], dict] = {}
+
+    def flown(ckpt: str | Path, spec: str) -> dict:
+        key = (str(Path(ckpt).resolve()), _track_key(spec))
+        if key not in cache:
+            cache[key] = evaluate(ckpt, device, episodes, [*extra, *track_overrides(spec), *tail], start="pose")
+        return cache[key]
+
+    rows = []
+    for spec, track in zip(specs, loaded, strict=True):
+        ev = flown(checkpoint, spec)
+        spec_ckpt = next((specialists[k] for k in (track.name, Path(spec).stem, spec) if k in specialists), None)
+        sp = flown(spec_ckpt, spec) if spec_ckpt is not None else None
+        row = {
+            "track": track.name,
+            "file": spec,
+            "gates": len(track.gates),
+            "loop": track.loop,
+            **{k: ev[k] for k in _ROW_KEYS},
+            "specialist": None if spec_ckpt is None else str(spec_ckpt),
+            "specialist_success_rate": None if sp is None else sp["success_rate"],
+            "specialist_lap_time_best_s": None if sp is None else sp["lap_time_best_s"],
+            "specialist_lap_time_mean_s": None if sp is None else sp["lap_time_mean_s"],
+            "lap_ratio": None if sp is None else lap_ratio(ev["lap_time_best_s"], sp["lap_time_best_s"]),
+            "lap_ratio_mean": None if sp is None else lap_ratio(ev["lap_time_mean_s"], sp["lap_time_mean_s"]),
+        }
+        rows.append(row)
+    any_ev = next(iter(cache.values()))
+    return {
+        "checkpoint": str(checkpoint),
+        "device": device,
+        "episodes": episodes,
+        "episode_s": any_ev["episode_s"],
+        "start": "pose",
+        "overrides": extra,
+        "rows": rows,
+        "summary": summarize_tracks(rows),
+    }
+
+
+def summarize_tracks(rows: list[dict]) -> dict:
+    """Means over the tracks and the worst one: a generalist is judged by its weakest track too."""
+    n = len(rows)
+    worst = min(rows, key=lambda r: r["success_rate"])  # the first of equals, in the given order
+    ratios = [r["lap_ratio"] for r in rows if r["lap_ratio"] is not None]
+    return {
+        "tracks": n,
+        "success_rate_mean": sum(r["success_rate"] for r in rows) / n,
+        "success_rate_min": worst["success_rate"],
+        "success_rate_min_track": worst["track"],
+        "gates_per_episode_mean": sum(r["gates_per_episode"] for r in rows) / n,
+        "crash_rate_mean": sum(r["crash_rate"] for r in rows) / n,
+        "tracks_with_lap": sum(r["lap_time_best_s"] is not None for r in rows),
+        "lap_ratio_mean": sum(ratios) / len(ratios) if ratios else None,
+        "lap_ratio_tracks": len(ratios),
+    }
