@@ -1,7 +1,9 @@
-"""The seeded track generator: limits, determinism, YAML round trip, CLI and config errors."""
+"""The seeded track generator: limits, presets, determinism, YAML round trip, CLI and config errors."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import subprocess
 import sys
@@ -11,7 +13,10 @@ import numpy as np
 import pytest
 
 from warpquad.errors import ConfigError
+from warpquad.schema import from_dict
+from warpquad.tasks.race.config import RaceConfig, TrackGeneratorConfig
 from warpquad.trackgen import (
+    PRESETS,
     TrackGenConfig,
     generate_track,
     main,
@@ -23,6 +28,10 @@ from warpquad.tracks import Track, load_track, save_track
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = [("cf2", True), ("cf2", False), ("racer", True), ("racer", False)]
+NEW_KINDS = [(name, loop) for name in PRESETS if name not in ("cf2", "racer") for loop in (True, False)]
+SPLIT_KINDS = KINDS + [(name, loop) for name, loop in NEW_KINDS if PRESETS[name].get("split_s_prob", 0) > 0]
+BORDER = RaceConfig().gate_border
+"""The plane gate mode's frame border (m): every preset's frames, border included, clear the floor."""
 
 
 def _forward(q: list[float]) -> np.ndarray:
@@ -56,7 +65,13 @@ def _assert_within_limits(track: Track, cfg: TrackGenConfig) -> None:
     for g in track.gates:
         assert g.quat[1] == 0.0 and g.quat[2] == 0.0  # upright: yaw only
         assert math.isclose(math.hypot(*g.quat), 1.0, abs_tol=1e-12)
-        assert g.size == cfg.gate_size
+    # One gate size per track, gate_size scaled by a factor in gate_scale; frames clear the floor.
+    sizes = {tuple(g.size) for g in track.gates}
+    assert len(sizes) == 1
+    (w, h), (lo_s, hi_s) = sizes.pop(), cfg.gate_scale
+    assert cfg.gate_size[0] * lo_s <= w <= cfg.gate_size[0] * hi_s
+    assert cfg.gate_size[1] * lo_s <= h <= cfg.gate_size[1] * hi_s
+    assert pos[:, 2].min() - h / 2 > cfg.floor
     # Start pose: on the ground, start_distance behind gate 0, facing it, inside the world box.
     start, g0 = np.array(track.start_position), pos[0]
     assert start[2] == cfg.start_height
@@ -64,10 +79,20 @@ def _assert_within_limits(track: Track, cfg: TrackGenConfig) -> None:
     assert np.linalg.norm(to_gate) == pytest.approx(cfg.start_distance, abs=2e-3)
     assert np.dot(_forward(track.start_quat)[:2], to_gate / np.linalg.norm(to_gate)) > 0.999
     low, high = np.array(track.world_low), np.array(track.world_high)
-    inner = np.vstack([pos, start])
-    assert np.all(inner[:, :2] >= low[:2] + cfg.world_margin - 1e-9)
-    assert np.all(inner[:, :2] <= high[:2] - cfg.world_margin + 1e-9)
+    # Split-S dives reach half the drop beyond the top gate, along its facing.
+    apex = [
+        pos[i, :2] + cfg.split_s_drop / 2 * _forward(track.gates[i].quat)[:2]
+        for i in range(n - 1 if not track.loop else n)
+        if np.array_equal(pos[i, :2], pos[(i + 1) % n, :2])
+    ]
+    inner = np.vstack([pos[:, :2], start[:2], *apex])
+    assert np.all(inner >= low[:2] + cfg.world_margin - 1e-9)
+    assert np.all(inner <= high[:2] - cfg.world_margin + 1e-9)
     assert low[2] == cfg.floor and pos[:, 2].max() + cfg.world_margin <= high[2]
+    if cfg.arena is not None:  # the world box is the room, centred on the course
+        x, y, z = cfg.arena
+        assert list(low) == [-x / 2, -y / 2, cfg.floor] and list(high) == [x / 2, y / 2, cfg.floor + z]
+        assert pos[:, 2].max() + h / 2 + cfg.world_margin <= high[2]  # the highest frame under the ceiling
 
 
 @pytest.mark.parametrize(("name", "loop"), KINDS)
@@ -77,7 +102,97 @@ def test_generated_tracks_meet_their_limits(name: str, loop: bool) -> None:
         _assert_within_limits(generate_track(cfg, seed), cfg)
 
 
-@pytest.mark.parametrize(("name", "loop"), KINDS)
+@pytest.mark.parametrize(("name", "loop"), NEW_KINDS)
+def test_arena_presets_meet_their_limits(name: str, loop: bool) -> None:
+    cfg = preset(name, loop=loop)
+    assert cfg.arena is not None
+    widths = []
+    for seed in range(30):
+        t = generate_track(cfg, seed)
+        _assert_within_limits(t, cfg)
+        low_frame = min(g.position[2] - g.size[1] / 2 for g in t.gates) - BORDER
+        assert low_frame > cfg.floor, seed  # the plane mode's frame too
+        widths.append(t.gates[0].size[0])
+    assert generate_track(cfg, 4) == generate_track(preset(name, loop=loop), 4)
+    lo, hi = (cfg.gate_size[0] * k for k in cfg.gate_scale)
+    assert max(widths) - min(widths) > 0.4 * (hi - lo)  # one size per track, drawn over the range
+
+
+def test_presets_cover_sizes_and_scales_continuously() -> None:
+    """0.4-1.5 m openings and 5-40 m arenas, with no gap between consecutive presets; every
+    preset's frames (with the plane mode's border) clear the floor and fit under the ceiling."""
+    cfgs = {name: preset(name) for name in PRESETS}
+    ranges = sorted((c.gate_size[0] * c.gate_scale[0], c.max_gate_size[0]) for c in cfgs.values())
+    lo, hi = ranges[0]
+    for a, b in ranges[1:]:
+        assert a <= hi, ranges
+        hi = max(hi, b)
+    assert lo <= 0.4 and hi >= 1.5
+    assert cfgs["room"].arena[:2] == [5.0, 3.0] and cfgs["course40"].arena[:2] == [40.0, 40.0]
+    for name, c in cfgs.items():
+        h = c.max_gate_size[1]
+        assert c.height_range[0] - h / 2 - BORDER > c.floor, name
+        if c.arena is not None:
+            assert c.height_range[1] + h / 2 + BORDER <= c.floor + c.arena[2], name
+            assert c.world_margin >= max(c.max_gate_size) / 2 + BORDER, name  # frames inside the walls
+    room = cfgs["room"]
+    assert room.gate_size == [0.4, 0.4] and room.start_height <= 0.1  # a Crazyflie, from the floor
+
+
+@pytest.mark.parametrize("loop", [True, False])
+def test_small_room_fits_in_few_tries(loop: bool) -> None:
+    """The tightest preset needs no long rejection runs: every seed fits within 60 layouts."""
+    cfg = preset("room", loop=loop, max_tries=60)
+    for seed in range(20):
+        assert generate_track(cfg, seed) == generate_track(preset("room", loop=loop), seed)
+
+
+def _digest(tracks: list[Track]) -> str:
+    """Of everything a track file holds; quaternions to 1e-9 (their last bits follow the BLAS)."""
+    data = [
+        [t.name, t.loop, [[g.position, [round(q, 9) for q in g.quat], g.size] for g in t.gates]]
+        + [t.start_position, [round(q, 9) for q in t.start_quat], t.world_low, t.world_high]
+        for t in tracks
+    ]
+    return hashlib.sha256(json.dumps(data).encode()).hexdigest()[:16]
+
+
+LEVEL3 = {
+    "loop": True,
+    "n_gates": [6, 9],
+    "min_spacing": 4.0,
+    "max_spacing": 13.5,
+    "height_range": [0.8, 4.0],
+    "max_turn": 2.6,
+    "max_climb": 0.4,
+    "gate_size": [1.5, 1.5],
+    "split_s_prob": 0.3,
+    "split_s_drop": 1.98,
+    "min_clearance": 3.0,
+    "start_distance": 3.0,
+    "world_margin": 3.0,
+}
+"""Level 3 of race_random.yaml (split-S pairs, hairpins)."""
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides", "first_seed", "digest"),
+    [
+        ("cf2", {}, 0, "830e44676b2a07f4"),
+        ("cf2", {"loop": False}, 0, "04408affa711979d"),
+        ("racer", {}, 0, "256ce4596ea02783"),
+        ("racer", {"loop": False}, 0, "f9735423415210bf"),
+        ("cf2", LEVEL3, 30000, "a9de5cedd0a46153"),
+    ],
+)
+def test_point_gate_scale_keeps_earlier_tracks(name: str, overrides: dict, first_seed: int, digest: str) -> None:
+    """Digests taken before gate_scale and arena existed: a point gate_scale draws no number and
+    no arena changes nothing, so the training sets of existing configs stay the same."""
+    cfg = preset(name, **overrides, gate_scale=[1.0, 1.0], arena=None)
+    assert _digest([generate_track(cfg, first_seed + s) for s in range(5)]) == digest
+
+
+@pytest.mark.parametrize(("name", "loop"), SPLIT_KINDS)
 def test_gates_face_along_the_path(name: str, loop: bool) -> None:
     cfg = preset(name, loop=loop, split_s_prob=0.5)
     for seed in range(25):
@@ -115,6 +230,15 @@ def test_cli_round_trip_in_process(tmp_path: Path, capsys: pytest.CaptureFixture
     again = tmp_path / "again.yaml"
     save_track(loaded, again, comment=text.splitlines()[0][2:])
     assert again.read_text() == text
+
+
+def test_cli_arena_preset(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "room.yaml"
+    assert main(["generate", "--seed", "2", "--out", str(out), "--preset", "room", "--open"]) == 0
+    assert "open" in capsys.readouterr().out
+    loaded = load_track(str(out))
+    assert loaded == generate_track(preset("room", loop=False), 2)
+    assert (loaded.world_low, loaded.world_high) == ([-2.5, -1.5, 0.0], [2.5, 1.5, 2.7])
 
 
 def test_cli_subprocess_open_racer(tmp_path: Path) -> None:
@@ -159,7 +283,7 @@ def test_open_and_looped_courses() -> None:
         assert len(track_limits_report(open_)["turn_angles"]) == len(open_.gates) - 2
 
 
-@pytest.mark.parametrize(("name", "loop"), KINDS)
+@pytest.mark.parametrize(("name", "loop"), SPLIT_KINDS)
 def test_split_s_pairs_follow_the_probability(name: str, loop: bool) -> None:
     cfg = preset(name, loop=loop, split_s_prob=1.0)
     for seed in range(8):
@@ -205,12 +329,50 @@ def test_report_measures_the_shipped_tracks() -> None:
         ("start_height", 3.0, "trackgen.start_height"),
         ("world_margin", 0.1, "trackgen.world_margin"),
         ("max_tries", 0, "trackgen.max_tries"),
+        ("gate_scale", [1.2, 1.0], "trackgen.gate_scale"),
+        ("gate_scale", [0.0, 1.0], "trackgen.gate_scale"),
+        ("gate_scale", [1.0], "trackgen.gate_scale"),
+        ("gate_scale", [1.0, 1.5], "trackgen.split_s_drop"),  # the largest gate (1.5 m) tops the 1.3 m drop
+        ("gate_scale", [1.0, 1.7], "trackgen.split_s_drop"),
+        ("arena", [5.0, 3.0], "trackgen.arena"),
+        ("arena", [5.0, -3.0, 3.0], "trackgen.arena"),
+        ("arena", [3.0, 20.0, 5.0], "trackgen.arena"),  # no room inside cf2's 1.5 m world margin
+        ("arena", [20.0, 20.0, 3.5], "trackgen.arena"),  # gates up to 2.5 m need a 4.5 m ceiling
     ],
 )
 def test_invalid_config_names_the_key(field: str, value: object, key: str) -> None:
     with pytest.raises(ConfigError, match=f"'{key}'") as e:
         preset("cf2", **{field: value})
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        ({"gate_scale": [1.0, 2.5]}, "min_clearance"),  # 1 m gates, 0.9 m apart
+        ({"gate_scale": [1.0, 2.2]}, "height_range"),  # a 0.88 m gate 0.42 m up cuts the floor
+        ({"world_margin": 0.2}, "world_margin"),  # less than half the largest (0.6 m) gate
+        ({"arena": [1.2, 1.2, 2.7]}, "arena"),  # no room for the 0.8 m start distance
+        ({"arena": [5.0, 3.0, 2.4]}, "arena"),  # the highest frame 1.8 + 0.3 m up, 0.4 m margin
+        ({"min_spacing": 5.0, "max_spacing": 6.0}, "arena"),  # beyond the diagonal, climb included
+    ],
+)
+def test_invalid_room_config_names_the_key(overrides: dict, key: str) -> None:
+    with pytest.raises(ConfigError, match=f"'trackgen.{key}'") as e:
+        preset("room", **overrides)
+    assert "\n" not in str(e.value)
+
+
+def test_generator_yaml_keys() -> None:
+    """gate_scale and arena are race.generator keys, checked as in the task YAML."""
+    level = {"num_tracks": 2, "seed": 5, **PRESETS["room"]}
+    cfg = from_dict(TrackGeneratorConfig, level, prefix="race.generator[1].")
+    assert cfg.arena == [5.0, 3.0, 2.7] and cfg.gate_scale == [1.0, 1.5]
+    assert generate_track(cfg, cfg.seed) == generate_track(preset("room"), 5)
+    for bad in ({"arena": 5.0}, {"arena": [5.0, 3.0]}, {"gate_scale": [2.0, 1.0]}, {"gate_scale": "big"}):
+        with pytest.raises(ConfigError, match=rf"'race\.generator\[1\]\.{next(iter(bad))}") as e:
+            from_dict(TrackGeneratorConfig, {**level, **bad}, prefix="race.generator[1].")
+        assert "\n" not in str(e.value)
 
 
 def test_other_errors_are_config_errors() -> None:

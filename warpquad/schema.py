@@ -81,7 +81,11 @@ _SCALARS: dict[type, tuple[typing.Callable[[Any], bool], str]] = {
 
 def from_dict(cls: type, data: dict, prefix: str = "", task: str | None = None) -> Any:
     """Build dataclass `cls` from a mapping, rejecting unknown keys; `prefix` is the mapping's key
-    path in the file (added to every error), `task` names the schema in unknown-key errors."""
+    path in the file (added to every error), `task` names the schema in unknown-key errors. A class
+    with a classmethod `expand_dict(data, prefix)` rewrites the mapping first."""
+    expand = getattr(cls, "expand_dict", None)
+    if expand is not None:  # a section that names defaults of its own (e.g. a generator preset)
+        data = expand(data, prefix)
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:

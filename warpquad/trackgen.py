@@ -13,8 +13,13 @@ reversal counting half a turn), then move turns and leg lengths together, within
 until the polygon closes, and fit the heights to the climb limit of every leg, the closing leg
 included: a random walk with a bolted-on closing leg would rarely meet the limits there.
 
+In an arena (a room whose walls are the crash box) the finished plan is turned about the
+vertical to a heading at which it fits the walls: every other limit is invariant under the turn,
+so only courses too large in every heading are redrawn, and those with shorter legs each time.
+
 Gates stand upright (yaw-only quaternions) and face the bisector of the incoming and outgoing
-legs, so their +x axis points along the path.
+legs, so their +x axis points along the path. All gates of a track have one size, gate_size
+times a factor drawn per track from gate_scale; the layout's limits hold for the largest.
 """
 
 from __future__ import annotations
@@ -38,12 +43,18 @@ _INSET = 0.99
 """Sampling stays this far inside the limits, so rounding to mm cannot break them."""
 _TURN_SLACK = 0.1
 """A loop's turns close their revolution using at most 90% of their range (not all at the limit)."""
+_ARENA_HEADINGS = 90
+"""Headings (over half a turn) at which a course is tried against an arena's walls."""
+_ARENA_SHRINK = 0.93
+"""Each course too large for its arena shrinks the range of the next one's leg lengths by this."""
+_ARENA_SLACK = 0.01
+"""Plans fit the arena this much (m) inside its margins, so rounding to mm cannot break them."""
 
 
 @dataclass
 class TrackGenConfig:
     """Limits of a generated course. The defaults suit a Crazyflie (the scale of circle.yaml);
-    `preset("racer")` gives a 5-inch racer on the scale of split_s.yaml."""
+    `preset(name)` gives the named limits of PRESETS, from a Crazyflie room to 40 m courses."""
 
     n_gates: int | list[int] = field(default_factory=lambda: [6, 10])
     """Gate count (a split-S pair counts 2): a value, or an inclusive [low, high] range drawn per track."""
@@ -59,7 +70,12 @@ class TrackGenConfig:
     max_climb: float = 0.35
     """Largest climb or descent angle of a leg between gates (rad, 20 deg; circle.yaml: 12 deg)."""
     gate_size: list[float] = field(default_factory=lambda: [1.0, 1.0])
-    """Opening width and height (m)."""
+    """Opening width and height (m), before gate_scale."""
+    gate_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    """Inclusive [low, high] range of a factor drawn once per track (uniformly) that multiplies
+    gate_size for all its gates, so one policy meets many opening sizes. low == high draws no
+    number: the tracks stay those of a config without the field. Every limit that depends on the
+    gate size holds for the largest gate, gate_size * high."""
     loop: bool = True
     """Closed course (after the last gate comes the first) or an open one."""
     split_s_prob: float = 0.0
@@ -77,9 +93,15 @@ class TrackGenConfig:
     start_height: float = 0.2
     """Height (m) of the start pose: on the ground, as in the shipped tracks."""
     world_margin: float = 1.5
-    """The world box is the bounding box of gates, split-S dives and start, grown by this (m)."""
+    """The world box is the bounding box of gates, split-S dives and start, grown by this (m)
+    (with an arena: their least distance to its walls and, for the gates' frames, its ceiling)."""
     floor: float = 0.0
     """Lower z of the world box (m)."""
+    arena: list[float] | None = None
+    """[x, y, z] size (m) of the room the course is flown in, or None for open air. The course
+    (gates, split-S dives, start pose) keeps world_margin from its walls and the gates' frames
+    world_margin from its ceiling (floor + z); the room, centred on the course in x, y, is the
+    world box (leaving it is a crash), so a policy learns where the walls are."""
     max_tries: int = 5000
     """Layouts drawn before giving up on a config whose limits cannot be met together."""
 
@@ -94,20 +116,43 @@ class TrackGenConfig:
         require(0 < self.max_turn < math.pi, "max_turn", "must be in (0, pi) rad")
         require(0 <= self.max_climb < math.pi / 2, "max_climb", "must be in [0, pi/2) rad")
         require(len(self.gate_size) == 2 and min(self.gate_size) > 0, "gate_size", "needs 2 positive sizes")
+        gs = self.gate_scale
+        require(len(gs) == 2 and 0 < gs[0] <= gs[1], "gate_scale", "needs [low, high] with 0 < low <= high")
+        big = self.max_gate_size
         require(0 <= self.split_s_prob <= 1, "split_s_prob", "must be in [0, 1]")
-        require(self.split_s_drop > self.gate_size[1], "split_s_drop", "must exceed the gate height")
+        require(self.split_s_drop > big[1], "split_s_drop", "must exceed the (largest) gate height")
         fits = self.split_s_prob == 0 or self.split_s_drop <= hr[1] - hr[0]
         require(fits, "split_s_drop", "must fit in height_range when split_s_prob > 0")
         require(self.min_clearance > 0, "min_clearance", "must be > 0")
+        require(self.min_clearance >= max(big), "min_clearance", "must be >= the largest gate size")
         require(self.start_distance > 0, "start_distance", "must be > 0")
         require(self.floor < self.start_height < hr[0], "start_height", "must be above floor, below gates")
-        clear = hr[0] - self.gate_size[1] / 2 > self.floor
-        require(clear, "height_range", "the lowest gate's frame must clear the floor")
-        require(self.world_margin >= max(self.gate_size) / 2, "world_margin", "must be >= half a gate")
+        clear = hr[0] - big[1] / 2 > self.floor
+        require(clear, "height_range", "the lowest (largest) gate's frame must clear the floor")
+        require(self.world_margin >= max(big) / 2, "world_margin", "must be >= half the largest gate")
         require(self.max_tries >= 1, "max_tries", "must be >= 1")
+        if self.arena is not None:
+            self._check_arena()
         if self.loop and self.split_s_prob == 0:
             need = 2 * math.pi / ((1 - _TURN_SLACK) * _INSET * hi)
             require(self.max_turn >= need, "max_turn", f"a loop of {hi} gates needs >= {need:.3f} rad")
+
+    def _check_arena(self) -> None:
+        """Reject rooms no course of the limits can fit (the rest is left to the sampling)."""
+        a, m, hr = self.arena, self.world_margin, self.height_range
+        require(len(a) == 3 and min(a) > 0, "arena", "needs [x, y, z] with positive sizes")
+        inner = (a[0] - 2 * m, a[1] - 2 * m)
+        require(min(inner) > 0, "arena", "must be more than 2 world_margin wide on x and y")
+        reach = math.hypot(*inner)  # the farthest two points of the course can be apart in x, y
+        require(self.min_spacing <= math.hypot(reach, hr[1] - hr[0]), "arena", "too small for min_spacing")
+        require(self.start_distance <= reach, "arena", "too small for start_distance")
+        top = hr[1] + self.max_gate_size[1] / 2 + m  # the highest frame and its margin
+        require(top <= self.floor + a[2], "arena", "too low: height_range high + half a gate + world_margin")
+
+    @property
+    def max_gate_size(self) -> list[float]:
+        """The largest gate a track may draw (width, height): gate_size * gate_scale high."""
+        return [s * self.gate_scale[1] for s in self.gate_size]
 
     @property
     def gate_count_range(self) -> tuple[int, int]:
@@ -136,9 +181,87 @@ PRESETS: dict[str, dict[str, Any]] = {
         "world_margin": 3.0,
         "floor": 0.05,
     },
+    "room": {
+        "arena": [5.0, 3.0, 2.7],
+        "n_gates": [3, 6],
+        "min_spacing": 1.0,
+        "max_spacing": 2.5,
+        "height_range": [0.42, 1.8],
+        "max_turn": 2.4,
+        "max_climb": 0.5,
+        "gate_size": [0.4, 0.4],
+        "gate_scale": [1.0, 1.5],
+        "min_clearance": 0.9,
+        "start_distance": 0.8,
+        "start_height": 0.1,
+        "world_margin": 0.4,
+    },
+    "studio": {
+        "arena": [10.0, 6.0, 3.5],
+        "n_gates": [3, 8],
+        "min_spacing": 1.5,
+        "max_spacing": 4.0,
+        "height_range": [0.55, 2.3],
+        "max_turn": 2.4,
+        "max_climb": 0.5,
+        "gate_size": [0.4, 0.4],
+        "gate_scale": [1.0, 2.0],
+        "split_s_prob": 0.1,
+        "split_s_drop": 1.0,
+        "min_clearance": 1.0,
+        "start_distance": 1.2,
+        "start_height": 0.1,
+        "world_margin": 0.6,
+    },
+    "hall": {
+        "arena": [15.0, 15.0, 5.0],
+        "n_gates": [4, 8],
+        "min_spacing": 2.5,
+        "max_spacing": 7.0,
+        "height_range": [0.7, 3.0],
+        "max_turn": 2.2,
+        "max_climb": 0.45,
+        "gate_size": [0.5, 0.5],
+        "gate_scale": [1.0, 2.0],
+        "split_s_prob": 0.15,
+        "split_s_drop": 1.2,
+        "min_clearance": 1.5,
+        "start_distance": 2.0,
+        "start_height": 0.1,
+        "world_margin": 1.0,
+    },
+    "course40": {
+        "arena": [40.0, 40.0, 8.0],
+        "n_gates": [5, 10],
+        "min_spacing": 5.0,
+        "max_spacing": 15.0,
+        "height_range": [0.9, 4.0],
+        "max_turn": 2.0,
+        "max_climb": 0.4,
+        "gate_size": [1.0, 1.0],
+        "gate_scale": [1.0, 1.5],
+        "split_s_prob": 0.2,
+        "split_s_drop": 2.0,
+        "min_clearance": 3.0,
+        "start_distance": 4.0,
+        "start_height": 0.2,
+        "world_margin": 3.0,
+    },
 }
-"""Overrides of the TrackGenConfig defaults: `cf2` (Crazyflie, circle.yaml scale: 1 m gates 2-3.5 m
-apart) and `racer` (5-inch racer, split_s.yaml scale: 1.5 m gates 6-13 m apart, split-S pairs)."""
+"""Overrides of the TrackGenConfig defaults, from a Crazyflie room to 40 m courses, so that one
+policy can be trained across gate sizes 0.4-1.5 m and arenas 5-40 m:
+
+- `cf2`: Crazyflie in open air at circle.yaml scale, 1 m gates 2-3.5 m apart.
+- `racer`: 5-inch racer in open air at split_s.yaml scale, 1.5 m gates 6-13 m apart, split-S pairs.
+- `room`: Crazyflie in a 5 x 3 x 2.7 m room whose walls are the crash box: 3-6 gates of 0.4-0.6 m,
+  1-2.5 m apart, 0.42-1.8 m up (the largest gate's frame, with a 0.1 m border, clears the floor),
+  hairpins (a 3-gate loop needs 135 deg turns), taking off from the floor 0.8 m before gate 0.
+- `studio`: a 10 x 6 x 3.5 m studio: 3-8 gates of 0.4-0.8 m, 1.5-4 m apart, 0.55-2.3 m up, a
+  few split-S pairs.
+- `hall`: a 15 x 15 x 5 m hall: 4-8 gates of 0.5-1.0 m, 2.5-7 m apart, 0.7-3 m up, split-S pairs.
+- `course40`: a 40 x 40 x 8 m course: 5-10 gates of 1.0-1.5 m, 5-15 m apart, from 0.9 m (the
+  largest gate's frame just off the floor) to 4 m up, climbs and dives, split-S pairs.
+"""
 
 
 def preset(name: str, **overrides: Any) -> TrackGenConfig:
@@ -225,7 +348,9 @@ def track_limits_report(track: Track) -> dict[str, Any]:
     `climb_angles`: signed leg slopes. `gate_clearance_min`: least distance between two gates that
     are not consecutive; `path_clearance_min`: least distance from a gate centre to a path segment
     it is not an end of; `start_clearance_min`: least distance from the start pose and its take-off
-    line to gate 0 to any other gate.
+    line to gate 0 to any other gate. `gate_sizes`: (width, height) of each gate; `gate_bottom`,
+    `gate_top`: lowest and highest z of a gate's opening; `course_low`, `course_high`: x, y bounding
+    box of gates, split-S dive apexes and start pose; `world_low`, `world_high`: the world box.
     """
     gates = track.gates
     n = len(gates)
@@ -278,6 +403,8 @@ def track_limits_report(track: Track) -> dict[str, Any]:
     start = np.array(track.start_position, dtype=float)
     start_clear = [_seg_dist(pos[g], start, pos[0]) for g in range(1, n)]
     heights = [float(p[2]) for p in pos]
+    sizes = [(float(g.size[0]), float(g.size[1])) for g in gates]
+    course = np.array([*(p[:2] for p in nodes), start[:2]])
     inf = math.inf
     return {
         "n_gates": n,
@@ -297,7 +424,32 @@ def track_limits_report(track: Track) -> dict[str, Any]:
         "gate_clearance_min": min(gate_clear, default=inf),
         "path_clearance_min": min(path_clear, default=inf),
         "start_clearance_min": min(start_clear, default=inf),
+        "gate_sizes": sizes,
+        "gate_bottom": min(z - h / 2 for z, (_, h) in zip(heights, sizes, strict=True)),
+        "gate_top": max(z + h / 2 for z, (_, h) in zip(heights, sizes, strict=True)),
+        "course_low": [float(v) for v in course.min(0)],
+        "course_high": [float(v) for v in course.max(0)],
+        "world_low": [float(v) for v in track.world_low],
+        "world_high": [float(v) for v in track.world_high],
     }
+
+
+def _sizes_ok(report: dict[str, Any], cfg: TrackGenConfig) -> bool:
+    """Every gate the same size, within gate_size * gate_scale."""
+    sizes = set(report["gate_sizes"])
+    (w, h), lo, hi = cfg.gate_size, *cfg.gate_scale
+    return len(sizes) == 1 and all(w * lo <= a <= w * hi and h * lo <= b <= h * hi for a, b in sizes)
+
+
+def _arena_ok(report: dict[str, Any], cfg: TrackGenConfig) -> bool:
+    """With an arena: the world box is the room, from the floor up, and the course keeps
+    world_margin from its walls and the gates' frames world_margin from its ceiling."""
+    if cfg.arena is None:
+        return True
+    low, high, m = np.array(report["world_low"]), np.array(report["world_high"]), cfg.world_margin
+    room = bool(np.allclose(high - low, cfg.arena, rtol=0, atol=1e-9)) and low[2] == cfg.floor
+    walls = np.all(report["course_low"] >= low[:2] + m) and np.all(report["course_high"] <= high[:2] - m)
+    return room and bool(walls) and report["gate_top"] + m <= high[2]
 
 
 def limit_violation(report: dict[str, Any], cfg: TrackGenConfig) -> str | None:
@@ -316,7 +468,10 @@ def limit_violation(report: dict[str, Any], cfg: TrackGenConfig) -> str | None:
         (all(abs(d - cfg.split_s_drop) < 1e-6 for d in report["pair_drops"]), "split_s_drop"),
         (report["gate_clearance_min"] >= cfg.min_clearance, "min_clearance (gates)"),
         (report["path_clearance_min"] >= cfg.min_clearance, "min_clearance"),
-        (report["start_clearance_min"] >= max(cfg.gate_size), "start_distance (start near a gate)"),
+        (report["start_clearance_min"] >= max(cfg.max_gate_size), "start_distance (start near a gate)"),
+        (_sizes_ok(report, cfg), "gate_scale"),
+        (report["gate_bottom"] > cfg.floor, "height_range (a frame below the floor)"),
+        (_arena_ok(report, cfg), "arena"),
     ]
     return next((key for ok, key in checks if not ok), None)
 
@@ -465,7 +620,15 @@ def _loop_heights(
     return None
 
 
-def _loop_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: float) -> _Plan | None:
+def _leg_range(cfg: TrackGenConfig, shrink: float) -> tuple[float, float]:
+    """Bounds of the drawn horizontal leg lengths: the spacing limits (inset), the upper one moved
+    down to the fraction `shrink` of the range (courses too large for their arena are redrawn
+    with shorter legs rather than rejected again and again)."""
+    lo, hi = cfg.min_spacing / _INSET, cfg.max_spacing * _INSET
+    return (lo, lo + (hi - lo) * shrink) if shrink < 1 else (lo, hi)
+
+
+def _loop_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: float, shrink: float = 1.0) -> _Plan | None:
     pair = np.array(_place_pairs(rng, cfg, n, prob))
     m, npairs = len(pair), int(pair.sum())
     # Turns (beyond a pair's half revolution) must sum to a whole number of revolutions; at most
@@ -486,7 +649,7 @@ def _loop_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: floa
     mean = target / m
     spread = rng.uniform(0.3, 1.0)  # some courses even, some wild
     delta = _project(mean + spread * rng.uniform(lo - mean, hi - mean), np.ones((1, m)), np.array([target]), lo, hi)
-    l_lo, l_hi = np.full(m, cfg.min_spacing / _INSET), np.full(m, cfg.max_spacing * _INSET)
+    l_lo, l_hi = (np.full(m, b) for b in _leg_range(cfg, shrink))
     closed = _close_polygon(delta, rng.uniform(l_lo, l_hi), pair, (lo, hi, l_lo, l_hi))
     if closed is None:
         return None
@@ -504,14 +667,14 @@ def _loop_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: floa
     return _Plan(xy, z, pair, yaw)
 
 
-def _open_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: float) -> _Plan:
+def _open_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: float, shrink: float = 1.0) -> _Plan:
     hr0, hr1 = cfg.height_range[0] + 0.005, cfg.height_range[1] - 0.005
     heading = rng.uniform(-math.pi, math.pi)
     xy, z, pairs, yaws = [np.zeros(2)], [rng.uniform(hr0, hr1)], [False], [heading]
     exit_z = z[0]
     gates, since_pair, gap = 1, 1, min(3, _pair_gap(cfg))
     while gates < n:
-        leg = rng.uniform(cfg.min_spacing / _INSET, cfg.max_spacing * _INSET)
+        leg = rng.uniform(*_leg_range(cfg, shrink))
         bound = float(_climb_bound(cfg, np.array(leg)))
         want_pair = bool(rng.random() < prob)
         top_lo, top_hi = max(hr0 + cfg.split_s_drop, exit_z - bound), min(hr1, exit_z + bound)
@@ -532,17 +695,50 @@ def _open_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: floa
     return _Plan(np.array(xy), np.array(z), np.array(pairs), np.array(yaws))
 
 
+def _course_points(plan: _Plan, cfg: TrackGenConfig) -> np.ndarray:
+    """x, y of everything that must stay world_margin inside the world box's walls: the stations,
+    the start pose and the apexes of the split-S dives."""
+    start_xy = plan.xy[0] - cfg.start_distance * _heading(plan.yaw[0])
+    apex = plan.xy[plan.pair] + cfg.split_s_drop / 2 * _heading(plan.yaw[plan.pair])
+    return np.vstack([plan.xy, start_xy[None], apex.reshape(-1, 2)])
+
+
+def _fit_arena(rng: np.random.Generator, cfg: TrackGenConfig, plan: _Plan) -> _Plan | None:
+    """The plan turned about the vertical to one of the headings (drawn among 90 over half a turn,
+    the room being symmetric, with a random phase and side) at which it fits the arena's walls,
+    or None if it fits at none: every limit but the room's is invariant under the turn, so a
+    course is rejected only when too large in every heading."""
+    assert cfg.arena is not None
+    pts = _course_points(plan, cfg)
+    inner = np.array(cfg.arena[:2]) - 2 * cfg.world_margin - _ARENA_SLACK
+    theta = (rng.uniform() + np.arange(_ARENA_HEADINGS)) * (math.pi / _ARENA_HEADINGS)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    px, py = c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1]
+    fits = np.flatnonzero((np.ptp(px, 1) <= inner[0]) & (np.ptp(py, 1) <= inner[1]))
+    if len(fits) == 0:
+        return None
+    t = float(theta[fits[rng.integers(len(fits))]]) + math.pi * int(rng.integers(2))
+    rot = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+    return _Plan(plan.xy @ rot.T, plan.z, plan.pair, plan.yaw + t)
+
+
 def _r(x: float, nd: int = _ROUND) -> float:
     return round(float(x), nd) + 0.0
 
 
-def _build(plan: _Plan, cfg: TrackGenConfig, name: str) -> Track:
-    """Gates, start pose and world box of a plan, centred on the origin in x, y."""
+def _gate_size(rng: np.random.Generator, cfg: TrackGenConfig) -> list[float]:
+    """The gate size of one track: gate_size times a factor drawn in gate_scale (none drawn when
+    the range is a point), rounded to mm within the range."""
+    lo, hi = cfg.gate_scale
+    k = float(rng.uniform(lo, hi)) if hi > lo else lo
+    return [min(max(_r(s * k), s * lo), s * hi) for s in cfg.gate_size]
+
+
+def _build(plan: _Plan, cfg: TrackGenConfig, name: str, size: list[float]) -> Track:
+    """Gates (all of `size`), start pose and world box of a plan, centred on the origin in x, y."""
     start_xy = plan.xy[0] - cfg.start_distance * _heading(plan.yaw[0])
-    apex = [plan.xy[k] + cfg.split_s_drop / 2 * _heading(plan.yaw[k]) for k in range(len(plan.pair)) if plan.pair[k]]
-    pts = np.array([*plan.xy, start_xy, *apex])
+    pts = _course_points(plan, cfg)
     centre = (pts.min(0) + pts.max(0)) / 2
-    size = [float(s) for s in cfg.gate_size]
     gates = []
     for k in range(len(plan.pair)):
         x, y = plan.xy[k] - centre
@@ -552,14 +748,20 @@ def _build(plan: _Plan, cfg: TrackGenConfig, name: str) -> Track:
             gates.append(Gate([_r(x), _r(y), bottom], yaw_quat(float(plan.yaw[k]) + math.pi), list(size)))
     sx, sy = start_xy - centre
     start = [_r(sx), _r(sy), float(cfg.start_height)]
-    xy_lo, xy_hi = pts.min(0) - centre - cfg.world_margin, pts.max(0) - centre + cfg.world_margin
-    z_hi = max(g.position[2] for g in gates) + cfg.world_margin
+    if cfg.arena is None:
+        xy_lo, xy_hi = pts.min(0) - centre - cfg.world_margin, pts.max(0) - centre + cfg.world_margin
+        z_hi = max(g.position[2] for g in gates) + cfg.world_margin
+        low = [math.floor(xy_lo[0] * 10) / 10, math.floor(xy_lo[1] * 10) / 10, float(cfg.floor)]
+        high = [math.ceil(xy_hi[0] * 10) / 10, math.ceil(xy_hi[1] * 10) / 10, math.ceil(z_hi * 10) / 10]
+    else:  # the room, centred on the course
+        ax, ay, az = (float(v) for v in cfg.arena)
+        low, high = [-ax / 2, -ay / 2, float(cfg.floor)], [ax / 2, ay / 2, float(cfg.floor) + az]
     return Track(
         gates=gates,
         start_position=start,
         start_quat=yaw_quat(float(plan.yaw[0])),
-        world_low=[math.floor(xy_lo[0] * 10) / 10, math.floor(xy_lo[1] * 10) / 10, float(cfg.floor)],
-        world_high=[math.ceil(xy_hi[0] * 10) / 10, math.ceil(xy_hi[1] * 10) / 10, math.ceil(z_hi * 10) / 10],
+        world_low=low,
+        world_high=high,
         loop=cfg.loop,
         name=name,
     )
@@ -568,25 +770,34 @@ def _build(plan: _Plan, cfg: TrackGenConfig, name: str) -> Track:
 def generate_track(cfg: TrackGenConfig, seed: int) -> Track:
     """A course meeting every limit of cfg, the same for the same (cfg, seed); named gen_<seed>.
 
-    Layouts are drawn from one numpy Generator seeded with `seed` until one passes
-    `limit_violation`; a config no layout can satisfy raises ConfigError after `max_tries`.
+    The gate count and (for a gate_scale range) the gate size are drawn once, then layouts from
+    the same numpy Generator seeded with `seed` until one passes `limit_violation`; a config no
+    layout can satisfy raises ConfigError after `max_tries`.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"invalid value for 'seed': must be a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(int(seed))
     lo, hi = cfg.gate_count_range
     n = int(rng.integers(lo, hi + 1))  # drawn once: retries keep the count, so it stays uniform
+    size = _gate_size(rng, cfg)  # likewise: the layout's limits hold for the largest size
     reasons: dict[str, int] = {}
     block = max(1, cfg.max_tries // 8)
+    shrink = 1.0
     for k in range(cfg.max_tries):
         # Halve the split-S chance every eighth of the tries: a course that cannot fit as many
         # pairs (say 3 in 10 gates at split_s_prob 1) is drawn with fewer rather than not at all.
         prob = cfg.split_s_prob * 0.5 ** (k // block)
-        plan = _loop_plan(rng, cfg, n, prob) if cfg.loop else _open_plan(rng, cfg, n, prob)
+        plan = (_loop_plan if cfg.loop else _open_plan)(rng, cfg, n, prob, shrink)
         if plan is None:
             reasons["closure"] = reasons.get("closure", 0) + 1
             continue
-        track = _build(plan, cfg, f"gen_{int(seed)}")
+        if cfg.arena is not None:
+            plan = _fit_arena(rng, cfg, plan)
+            if plan is None:
+                reasons["arena"] = reasons.get("arena", 0) + 1
+                shrink *= _ARENA_SHRINK
+                continue
+        track = _build(plan, cfg, f"gen_{int(seed)}", size)
         bad = limit_violation(track_limits_report(track), cfg)
         if bad is None:
             return track
@@ -624,7 +835,9 @@ def main(argv: list[str] | None = None) -> int:
     gen.add_argument("--out", required=True, help="YAML file to write (then: --set race.track=FILE)")
     gen.add_argument("--gates", type=int, help="number of gates (default: the preset's range)")
     gen.add_argument("--open", action="store_true", help="an open course instead of a loop")
-    gen.add_argument("--preset", choices=sorted(PRESETS), default="cf2", help="limits: cf2 (default) or racer")
+    gen.add_argument(
+        "--preset", choices=sorted(PRESETS), default="cf2", help=f"named limits: {', '.join(PRESETS)} (default: cf2)"
+    )
     args = parser.parse_args(argv)
     try:
         if Path(args.out).suffix not in (".yaml", ".yml"):
@@ -642,6 +855,7 @@ def main(argv: list[str] | None = None) -> int:
     kind = "loop" if track.loop else "open"
     print(
         f"wrote {args.out}: {r['n_gates']} gates ({kind}, {len(r['pairs'])} split-S), spacing "
-        f"{r['spacing_min']:.2f}-{r['spacing_max']:.2f} m, heights {r['height_min']:.2f}-{r['height_max']:.2f} m"
+        f"{r['spacing_min']:.2f}-{r['spacing_max']:.2f} m, heights {r['height_min']:.2f}-{r['height_max']:.2f} m, "
+        f"{track.gates[0].size[0]:.2f} m gates"
     )
     return 0

@@ -11,11 +11,12 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from warpquad.camera import CameraConfig
+from warpquad.errors import ConfigError
 from warpquad.observation import WXYZ, XYZ, Slot, active, width
 from warpquad.schema import require
 from warpquad.stats import reward_terms
 from warpquad.tasks.quad import QUAD_STATE_SLOTS, QuadTaskConfig, RewardConfig
-from warpquad.trackgen import TrackGenConfig
+from warpquad.trackgen import PRESETS, TrackGenConfig
 
 _CORNERS = tuple(f"{k}{axis}" for k in range(4) for axis in XYZ)
 _CORNERS_DOC = (
@@ -60,10 +61,26 @@ class TrackGeneratorConfig(TrackGenConfig):
 
     n_gates: list[int] = field(default_factory=lambda: [6, 10])
     """Inclusive [low, high] gate count (a split-S pair counts 2), drawn per track; [n, n] for n."""
+    preset: str | None = None
+    """A named preset of `warpquad.trackgen.PRESETS` (room, cf2, racer, ...) whose limits this level
+    starts from; the keys the level sets override it. None: TrackGenConfig's defaults (cf2)."""
     num_tracks: int = 64
     """Tracks of this level, generated with seeds seed, seed + 1, ..."""
     seed: int = 0
     """Seed of the level's first track."""
+
+    @classmethod
+    def expand_dict(cls, data: dict, prefix: str) -> dict:
+        """The level's keys over its preset's (the resolved config.yaml then shows every limit)."""
+        name = data.get("preset")
+        if name is None:
+            return data
+        if name not in PRESETS:
+            raise ConfigError(f"invalid value for '{prefix}preset': '{name}' (known: {', '.join(PRESETS)})")
+        base = dict(PRESETS[name])
+        if isinstance(base.get("n_gates"), int):
+            base["n_gates"] = [base["n_gates"], base["n_gates"]]
+        return {**base, **data}
 
     def __post_init__(self) -> None:
         super().__post_init__()

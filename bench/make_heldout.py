@@ -1,0 +1,84 @@
+"""Write (or check) the held-out track set: generated courses that no training level flies.
+
+    python bench/make_heldout.py            # writes warpquad/cfg/tracks/heldout/*.yaml
+    python bench/make_heldout.py --check    # exits 1 if a shipped file differs from its generation
+
+Each file is a course of one of race_random_plane's levels (the same limits), from a generator seed
+past every seed the training levels use (a level's track j is seed + j, j < num_tracks). The room
+courses have exactly 0.4 m gates, the smallest size of their level: the Crazyflie-scale test.
+Evaluate a checkpoint on the set (deterministic, from the start pose) with
+    python bench/track_eval.py --checkpoint CKPT --track warpquad/cfg/tracks/heldout --episode-s 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+from pathlib import Path
+
+from warpquad.schema import TRACK_DIR
+from warpquad.tasks import load_task_config
+from warpquad.trackgen import generate_track
+from warpquad.tracks import save_track
+
+HELDOUT_DIR = TRACK_DIR / "heldout"
+TASK = "race_random_plane"
+FIRST_SEED = 900_000
+"""Held-out seeds: FIRST_SEED + 1000 * level + k, beyond every training level's seed range."""
+PER_LEVEL = (3, 3, 2, 3, 2, 3, 2, 2)
+"""Courses per level of race_random_plane (20 in all): room loop, room open, cf2 open, cf2 loop,
+studio loop, hall open, split_s-scale loop, 40 m open."""
+LEVEL_NAMES = ("room_loop", "room_open", "cf2_open", "cf2_loop", "studio_loop", "hall_open", "racer_loop", "course40")
+
+
+def heldout_specs() -> list[tuple[str, object, int]]:
+    """(file stem, limits, seed) of every held-out course; refuses seeds a training level uses."""
+    levels = load_task_config(TASK, []).race.generator
+    if len(levels) != len(PER_LEVEL):
+        raise SystemExit(f"{TASK} has {len(levels)} levels, PER_LEVEL lists {len(PER_LEVEL)}")
+    used = {g.seed + j for g in levels for j in range(g.num_tracks)}
+    specs = []
+    for level, (g, count, name) in enumerate(zip(levels, PER_LEVEL, LEVEL_NAMES, strict=True)):
+        limits = dataclasses.replace(g, gate_scale=[1.0, 1.0]) if g.preset == "room" else g
+        for k in range(count):
+            seed = FIRST_SEED + 1000 * level + k
+            assert seed not in used, seed
+            specs.append((f"{name}_{seed}", limits, seed))
+    return specs
+
+
+def write_set(out_dir: Path) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for stem, limits, seed in heldout_specs():
+        track = generate_track(limits, seed)
+        track.name = stem
+        path = out_dir / f"{stem}.yaml"
+        note = f"Held-out course (bench/make_heldout.py): a {TASK} level, generator seed {seed}."
+        save_track(track, path, comment=note)
+        paths.append(path)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--check", action="store_true", help="compare the shipped set with a fresh generation")
+    args = p.parse_args(argv)
+    if not args.check:
+        for path in write_set(HELDOUT_DIR):
+            print(f"wrote {path}")
+        return 0
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = {q.name: q.read_text() for q in write_set(Path(tmp))}
+    shipped = {q.name: q.read_text() for q in HELDOUT_DIR.glob("*.yaml")}
+    bad = sorted(n for n in fresh.keys() | shipped.keys() if fresh.get(n) != shipped.get(n))
+    for name in bad:
+        print(f"differs: {name}")
+    print(f"{len(fresh) - len(bad)} of {len(fresh)} held-out tracks match their generation")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+# One policy through real gates on tracks it never saw (issue 25): race_random's generated
+# courses flown through oriented gates (a pass is a forward crossing of the opening, the 0.1 m
+# frames are crashes), over a distribution from a Crazyflie room with 0.4 m gates to 40 m
+# courses: gate openings 0.4-1.5 m, arenas whose walls are the crash box, climbs and dives to
+# gates near the floor, take-offs from the floor, open and closed courses. Evaluate it on any
+# list of tracks, e.g. the held-out set (generator seeds no level below uses):
+#   python bench/track_eval.py --checkpoint RUN/model_<it>.pt --track circle --track split_s \
+#     --track warpquad/cfg/tracks/heldout --episode-s 20
+# The observation is race_random's: gates relative to the drone, the next two of them, their
+# opening corners in the body frame (which carry the gate's size) and the body-frame velocity.
+base: race_random
+race:
+  gate_mode: plane
+  gate_border: 0.1
+  generator:
+    # Crazyflie rooms (5 x 3 x 2.7 m, the walls are crashes), 0.4-0.6 m gates, take-off from the floor.
+    - {preset: room, num_tracks: 256, seed: 40000, loop: true}
+    - {preset: room, num_tracks: 256, seed: 50000, loop: false}
+    # race_random's level 0 and 1: open courses and loops at circle scale (1 m gates).
+    - {num_tracks: 256, seed: 0, loop: false, n_gates: [3, 5], min_spacing: 2.0, max_spacing: 5.0,
+       height_range: [0.6, 2.5], max_turn: 0.8, max_climb: 0.3, gate_size: [1.0, 1.0]}
+    - {num_tracks: 256, seed: 10000, loop: true, n_gates: [6, 10], min_spacing: 2.0, max_spacing: 4.0,
+       height_range: [0.6, 2.5], max_turn: 1.31, max_climb: 0.35, gate_size: [1.0, 1.0]}
+    # Studios and halls (10 x 6 m, 15 x 15 m): 0.4-1.0 m gates, split-S pairs.
+    - {preset: studio, num_tracks: 256, seed: 60000, loop: true}
+    - {preset: hall, num_tracks: 256, seed: 70000, loop: false}
+    # race_random's level 3: loops at split_s scale (1.5 m gates, split-S pairs).
+    - {num_tracks: 256, seed: 30000, loop: true, n_gates: [6, 9], min_spacing: 4.0, max_spacing: 13.5,
+       height_range: [0.8, 4.0], max_turn: 2.6, max_climb: 0.4, gate_size: [1.5, 1.5],
+       split_s_prob: 0.3, split_s_drop: 1.98, min_clearance: 3.0, start_distance: 3.0, world_margin: 3.0}
+    # 40 m courses, 1.0-1.5 m gates, climbs and dives to a gate just off the floor.
+    - {preset: course40, num_tracks: 256, seed: 80000, loop: false}
