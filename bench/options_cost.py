@@ -30,6 +30,7 @@ from warpquad.config import resolve_task_path
 from warpquad.evaluation import section_overrides
 from warpquad.schema import read_yaml
 from warpquad.tasks import load_task_config
+from warpquad.training.loop import rollout_threads
 
 DR_PARTS = {
     "motors": ["controller.motor_dynamics=true"],
@@ -93,11 +94,12 @@ def run(
     for _ in range(repeats):
         for i, env in enumerate(envs):
             sync()
-            t = time.perf_counter()
-            for _ in range(iters):
-                env.step(actions)
-            sync()
-            times[i].append((time.perf_counter() - t) / iters)
+            with rollout_threads(env):  # torch's threads as a training rollout sets them
+                t = time.perf_counter()
+                for _ in range(iters):
+                    env.step(actions)
+                sync()
+                times[i].append((time.perf_counter() - t) / iters)
     med = [statistics.median(t) for t in times]
     return [
         {"task": task, "device": device, "num_envs": num_envs, "variant": v, "step_ms": 1e3 * m, "x_off": m / med[0]}

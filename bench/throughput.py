@@ -141,7 +141,7 @@ def main() -> None:
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     wp.init()
     if args.device == "cpu":
-        # As in training (Trainer.rollout_threads): idle torch OpenMP workers spin-wait after each
+        # As in training (training.loop.rollout_threads): idle torch OpenMP workers spin-wait after each
         # op and would steal the cores the env's shards run on.
         torch.set_num_threads(1)
     name = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({os.cpu_count()} cores)"

@@ -81,6 +81,25 @@ def goal_reached(cfg: TaskConfig, window: list[dict]) -> bool:
     return bool(window) and bool(checks) and all(checks)
 
 
+@contextlib.contextmanager
+def rollout_threads(env: WarpEnv) -> Iterator[None]:
+    """Policy inference on one torch thread while a sharded CPU env steps.
+
+    The env's shards keep every core busy; torch's idle OpenMP workers spin-wait after each
+    inference call and steal those cores (measured: env.step 14 -> 21 ms at 4,096 envs, 2
+    shards). The update gets all threads back. Benchmarks of env.step time it the same way.
+    """
+    if env.num_shards == 1:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 class Trainer:
     """One training run of a task (one rank of it under torchrun).
 
@@ -158,24 +177,6 @@ class Trainer:
     def _metric_keys(stats: dict) -> list[str]:
         return [k for k in stats if k not in EPISODE_COUNTERS]
 
-    @contextlib.contextmanager
-    def rollout_threads(self) -> Iterator[None]:
-        """Policy inference on one torch thread while a sharded CPU env steps.
-
-        The env's shards keep every core busy; torch's idle OpenMP workers spin-wait after each
-        inference call and steal those cores (measured: env.step 14 -> 21 ms at 4,096 envs, 2
-        shards). The update gets all threads back.
-        """
-        if self.env.num_shards == 1:
-            yield
-            return
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)
-        try:
-            yield
-        finally:
-            torch.set_num_threads(threads)
-
     # -- the two phases of an iteration ----------------------------------------------------
 
     def _start_rollout(self) -> TensorDict:
@@ -199,7 +200,7 @@ class Trainer:
         """
         t0 = time.perf_counter()
         obs = self.obs if self.obs is not None else self._start_rollout()
-        with torch.inference_mode(), self.rollout_threads():
+        with torch.inference_mode(), rollout_threads(self.env):
             for _ in range(self.cfg.runner.num_steps_per_env):
                 actions = self.alg.act(obs)
                 if mark:
