@@ -9,6 +9,7 @@ torchrun --nproc_per_node=2 train.py --task race_circle    # one process per GPU
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 from pathlib import Path
@@ -37,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resume", default=None, help="run directory or checkpoint to continue")
     p.add_argument("--init-from", default=None, help="checkpoint whose policy warm-starts this run")
     p.add_argument("--track", default=None, help="race tasks: track name (warpquad/cfg/tracks/) or track YAML file")
+    p.add_argument(
+        "--teacher", default=None, help="distil this state policy's checkpoint into the task's actor (no PPO)"
+    )
     add_override_argument(p, "e.g. --set ppo.learning_rate=3e-4 (repeatable)")
     p.add_argument("--no-graph", action="store_true", help="launch kernels eagerly instead of replaying a graph")
     args = p.parse_args(argv)
@@ -60,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.track:
             # One track, replacing the task's own (a single track, a list or generated ones).
             overrides += [f"race.track={args.track}", "race.tracks=[]", "race.generator=[]"]
+        if args.teacher:
+            overrides.append(f"distillation.teacher={json.dumps(str(Path(args.teacher).resolve()))}")
         if args.no_graph:
             overrides.append("sim.use_graph=false")
 

@@ -167,6 +167,34 @@ class RunnerConfig:
 
 
 @dataclass
+class DistillationConfig:
+    """Teacher-student training with rsl-rl's `Distillation` instead of PPO: the actor (the student)
+    learns to output a trained policy's actions in the states its own actions lead to (behaviour
+    cloning on the student's rollouts, as DAgger). The teacher observes this task's critic group,
+    the privileged state, so a state policy teaches a camera policy; PPO can then fine-tune the
+    student (`train.py --init-from`), its critic starting from the teacher's."""
+
+    teacher: str | None = None
+    """The teacher's checkpoint (model_<it>.pt of a task whose observation is this task's critic
+    group, e.g. race_circle_plane_imu for race_circle_camera); None: train with PPO."""
+    num_learning_epochs: int = 4
+    """Passes over each rollout."""
+    gradient_length: int = 8
+    """Rollout steps (each all envs) per gradient step; must divide epochs x num_steps_per_env."""
+    learning_rate: float = 1.0e-3
+    """Adam step size."""
+    max_grad_norm: float = 1.0
+    """Gradient norm clip."""
+    loss_type: Literal["mse", "huber"] = "mse"
+    """Behaviour-cloning loss between the student's and the teacher's deterministic actions."""
+
+    def __post_init__(self) -> None:
+        require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
+        require(self.gradient_length >= 1, "gradient_length", "must be >= 1")
+        require(self.learning_rate > 0, "learning_rate", "must be > 0")
+
+
+@dataclass
 class TaskConfig:
     """What every task has: its env family, batch, seed, stepping and how to train it."""
 
@@ -181,9 +209,17 @@ class TaskConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     runner: RunnerConfig = field(default_factory=RunnerConfig)
+    distillation: DistillationConfig = field(default_factory=DistillationConfig)
 
     def __post_init__(self) -> None:
         require(self.num_envs >= 1, "num_envs", "must be >= 1")
+        d = self.distillation
+        steps = d.num_learning_epochs * self.runner.num_steps_per_env
+        require(
+            d.teacher is None or steps % d.gradient_length == 0,
+            "distillation.gradient_length",
+            f"must divide num_learning_epochs x runner.num_steps_per_env ({steps}): no step left out",
+        )
         require(
             self.has_camera or self.policy.cnn == CnnConfig(),
             "policy.cnn",

@@ -32,7 +32,8 @@ def load_policy(path: str | Path, num_envs: int, device: str, overrides: list[st
     path = Path(path)
     ckpt = load_checkpoint(path)
     cfg = checkpoint_config(path, ckpt)
-    data = apply_overrides(to_dict(cfg), [f"num_envs={num_envs}", *(overrides or [])])
+    # A distilled student flies as any policy: PPO's runner, no teacher needed.
+    data = apply_overrides(to_dict(cfg), [f"num_envs={num_envs}", "distillation.teacher=null", *(overrides or [])])
     cfg = config_from_dict(data)
     env = env_from_config(cfg, device)
     runner = make_runner(env, cfg, device)

@@ -42,14 +42,35 @@ def load_checkpoint(path: str | Path) -> dict:
 
 
 def load_weights(alg: Any, ckpt: dict, path: Path, env: WarpEnv, task: str, optimizer: bool) -> None:
-    """Load a checkpoint's actor and critic (and optimizer) into PPO; a shape mismatch is one line."""
+    """Load a checkpoint's actor and critic (and optimizer) into PPO, or its actor as the student
+    (and its teacher, if it has one) into Distillation; a shape mismatch is one line."""
     try:
-        alg.load(ckpt, {"actor": True, "critic": True, "optimizer": optimizer}, strict=True)
+        if hasattr(alg, "teacher"):  # rsl-rl's Distillation: our checkpoints name the student 'actor'
+            student = {"student_state_dict": ckpt["actor_state_dict"], **ckpt}
+            alg.load(student, {"student": True, "teacher": "teacher_state_dict" in ckpt, "optimizer": optimizer}, True)
+        else:
+            critic = "critic_state_dict" in ckpt  # a distilled student may come without one
+            alg.load(ckpt, {"actor": True, "critic": critic, "optimizer": optimizer}, strict=True)
     except RuntimeError as e:
         raise CheckpointError(
             f"{path} does not fit task '{task}' (obs {env.num_obs}, actions {env.num_actions}): "
             f"{str(e).splitlines()[0]}"
         ) from None
+
+
+def load_teacher(alg: Any, path: str | Path, env: WarpEnv) -> dict:
+    """Load a distillation's teacher (a state policy's actor) and return its checkpoint; a teacher
+    that observes something else than this task's critic group is one line."""
+    path = Path(path)
+    ckpt = load_checkpoint(path)
+    try:
+        alg.load(ckpt, {"teacher": True}, strict=True)
+    except RuntimeError as e:
+        width = env.get_observations()["critic"].shape[-1]
+        raise CheckpointError(
+            f"teacher {path} does not observe this task's critic group ({width} values): {str(e).splitlines()[0]}"
+        ) from None
+    return ckpt
 
 
 def latest_checkpoint(run_dir: Path) -> Path:

@@ -26,7 +26,7 @@ from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
 from warpquad.schema import to_dict
 from warpquad.tasks import env_from_config
-from warpquad.training.checkpoint import CONFIG_FILE, load_checkpoint, load_weights, save_atomic
+from warpquad.training.checkpoint import CONFIG_FILE, load_checkpoint, load_teacher, load_weights, save_atomic
 from warpquad.training.report import (
     describe_device,
     final_metrics,
@@ -136,6 +136,12 @@ class Trainer:
         self.env: WarpEnv = env_from_config(dataclasses.replace(cfg, seed=seed), self.device)
         self.runner = make_runner(self.env, cfg, self.device)
         self.alg = self.runner.alg
+        # Distillation: the teacher's critic (over the same privileged group) is saved with the
+        # student, so PPO fine-tuning (`--init-from`) starts with a trained critic.
+        self.teacher_critic: dict | None = None
+        if cfg.distillation.teacher is not None:
+            teacher = load_teacher(self.alg, cfg.distillation.teacher, self.env)
+            self.teacher_critic = teacher.get("critic_state_dict")
         self.history: list[dict] = []
         self.iteration = 0  # completed iterations = index of the next one
         self.env_steps = 0  # every rank's envs
@@ -321,6 +327,10 @@ class Trainer:
         if not self.dist.is_main:
             return path
         state = self.alg.save()
+        if "student_state_dict" in state:  # Distillation: the student is the policy play.py flies
+            state["actor_state_dict"] = state.pop("student_state_dict")
+            if self.teacher_critic is not None:
+                state["critic_state_dict"] = self.teacher_critic
         state.update(
             iter=self.iteration - 1,
             env_steps=self.env_steps,

@@ -1,9 +1,10 @@
-"""rsl-rl glue: the runner configuration of a task and the runner that builds PPO."""
+"""rsl-rl glue: the runner configuration of a task and the runner that builds PPO (or Distillation)."""
 
 from __future__ import annotations
 
 import contextlib
 import io
+from pathlib import Path
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
@@ -12,11 +13,12 @@ from warpquad import distributed
 from warpquad.config import TaskConfig
 from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
+from warpquad.errors import ConfigError
 
 
-def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
-    """The rsl-rl 5.x runner configuration of a task."""
-    p, pol = cfg.ppo, cfg.policy
+def _actor_cfg(cfg: TaskConfig) -> dict:
+    """The actor of a task (PPO's actor, or the student of a distillation)."""
+    pol = cfg.policy
     actor: dict = {"class_name": "MLPModel"}
     if cfg.has_camera:  # frames through rsl-rl's CNN, joined with the 1-D group in the MLP
         c = pol.cnn
@@ -31,9 +33,63 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             },
         }
     return {
-        "num_steps_per_env": cfg.runner.num_steps_per_env,
-        "save_interval": cfg.runner.save_interval,
-        "obs_groups": {"actor": ["policy", "camera"] if cfg.has_camera else ["policy"], "critic": ["critic"]},
+        **actor,
+        "hidden_dims": list(pol.actor_hidden_dims),
+        "activation": pol.activation,
+        "obs_normalization": pol.obs_normalization,
+        "distribution_cfg": (
+            {"class_name": "GaussianDistribution", "init_std": pol.init_std, "std_type": pol.std_type}
+            if pol.distribution == "gaussian"
+            else {"class_name": "BetaDistribution", "action_range": (-1.0, 1.0)}
+        ),
+    }
+
+
+def _critic_cfg(cfg: TaskConfig) -> dict:
+    pol = cfg.policy
+    return {
+        "class_name": "MLPModel",
+        "hidden_dims": list(pol.critic_hidden_dims),
+        "activation": pol.activation,
+        "obs_normalization": pol.obs_normalization,
+    }
+
+
+def teacher_config(cfg: TaskConfig) -> TaskConfig:
+    """The resolved config of the run the distillation's teacher checkpoint comes from."""
+    from warpquad.training.checkpoint import checkpoint_config, load_checkpoint
+
+    path = Path(cfg.distillation.teacher)
+    return checkpoint_config(path, load_checkpoint(path))
+
+
+def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
+    """The rsl-rl 5.x runner configuration of a task: PPO, or Distillation with a teacher."""
+    p = cfg.ppo
+    actor_groups = ["policy", "camera"] if cfg.has_camera else ["policy"]
+    common = {"num_steps_per_env": cfg.runner.num_steps_per_env, "save_interval": cfg.runner.save_interval}
+    d = cfg.distillation
+    if d.teacher is not None:
+        teacher = teacher_config(cfg)
+        if teacher.has_camera:
+            raise ConfigError(f"distillation.teacher {d.teacher}: the teacher must be a state policy (no camera)")
+        return {
+            **common,
+            "obs_groups": {"student": actor_groups, "teacher": ["critic"]},
+            "algorithm": {
+                "class_name": "Distillation",
+                "num_learning_epochs": d.num_learning_epochs,
+                "gradient_length": d.gradient_length,
+                "learning_rate": d.learning_rate,
+                "max_grad_norm": d.max_grad_norm,
+                "loss_type": d.loss_type,
+            },
+            "student": _actor_cfg(cfg),
+            "teacher": _actor_cfg(teacher),
+        }
+    return {
+        **common,
+        "obs_groups": {"actor": actor_groups, "critic": ["critic"]},
         "algorithm": {
             "class_name": "PPO",
             "learning_rate": p.learning_rate,
@@ -49,23 +105,8 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "max_grad_norm": p.max_grad_norm,
             "use_clipped_value_loss": p.use_clipped_value_loss,
         },
-        "actor": {
-            **actor,
-            "hidden_dims": list(pol.actor_hidden_dims),
-            "activation": pol.activation,
-            "obs_normalization": pol.obs_normalization,
-            "distribution_cfg": (
-                {"class_name": "GaussianDistribution", "init_std": pol.init_std, "std_type": pol.std_type}
-                if pol.distribution == "gaussian"
-                else {"class_name": "BetaDistribution", "action_range": (-1.0, 1.0)}
-            ),
-        },
-        "critic": {
-            "class_name": "MLPModel",
-            "hidden_dims": list(pol.critic_hidden_dims),
-            "activation": pol.activation,
-            "obs_normalization": pol.obs_normalization,
-        },
+        "actor": _actor_cfg(cfg),
+        "critic": _critic_cfg(cfg),
     }
 
 

@@ -1,0 +1,88 @@
+"""The teacher-student route: a state policy distilled into the camera policy (rsl-rl's Distillation)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from warpquad.errors import CheckpointError, ConfigError
+from warpquad.playback import load_policy
+from warpquad.tasks import load_task_config
+from warpquad.training import Trainer, load_checkpoint
+
+SMALL = ["num_envs=32", "runner.num_steps_per_env=8", "runner.save_interval=1000"]
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory) -> str:
+    """A state policy whose observation is race_circle_camera's critic group, made decisive: its
+    output layer is scaled up and shifted, so its actions are far from a fresh student's."""
+    cfg = load_task_config("race_circle_plane_imu", SMALL)
+    path = Trainer(cfg, "cpu", tmp_path_factory.mktemp("teacher"), quiet=True).save()
+    ckpt = torch.load(path, weights_only=False)
+    actor = ckpt["actor_state_dict"]
+    last = sorted(k for k in actor if k.startswith("mlp.") and k.endswith(".weight"))[-1]
+    gen = torch.Generator().manual_seed(0)
+    actor[last] = 10.0 * actor[last] + torch.randn(actor[last].shape, generator=gen)
+    torch.save(ckpt, path)
+    return str(path)
+
+
+def _student(tmp_path, teacher: str, *extra: str) -> Trainer:
+    cfg = load_task_config(
+        "race_circle_camera", [*SMALL, f"distillation.teacher={teacher}", "distillation.gradient_length=4", *extra]
+    )
+    return Trainer(cfg, "cpu", tmp_path, quiet=True)
+
+
+def test_the_student_learns_the_teachers_actions(tmp_path, teacher) -> None:
+    from rsl_rl.algorithms import Distillation
+    from rsl_rl.models import CNNModel
+
+    tr = _student(tmp_path / "s", teacher)
+    assert isinstance(tr.alg, Distillation) and isinstance(tr.alg.student, CNNModel) and tr.alg.teacher_loaded
+    # The teacher is the checkpoint's actor, and it reads the critic group.
+    ckpt = load_checkpoint(teacher)
+    for k, v in tr.alg.teacher.state_dict().items():
+        torch.testing.assert_close(v, ckpt["actor_state_dict"][k])
+    tr.learn(8)
+    loss = [h["loss_behavior"] for h in tr.history]
+    assert loss[0] > 0.05 and sum(loss[-2:]) / 2 < 0.6 * loss[0], loss
+    # The saved student is the policy play.py flies (PPO's runner, no teacher), with the
+    # teacher's critic beside it for PPO fine-tuning.
+    path = tr.save()
+    saved = load_checkpoint(path)
+    assert "teacher_state_dict" in saved and "student_state_dict" not in saved
+    for k, v in saved["critic_state_dict"].items():
+        torch.testing.assert_close(v, ckpt["critic_state_dict"][k])
+    lp = load_policy(path, 4, "cpu")
+    obs = lp.env.get_observations()
+    with torch.inference_mode():
+        torch.testing.assert_close(lp.policy(obs), tr.alg.student(obs.to("cpu")))
+    ft = load_task_config("race_circle_camera", SMALL)
+    tuned = Trainer(ft, "cpu", tmp_path / "ft", init_from=path, quiet=True)
+    for k, v in tuned.alg.critic.state_dict().items():
+        torch.testing.assert_close(v, ckpt["critic_state_dict"][k])
+
+
+def test_resume_keeps_student_and_teacher(tmp_path, teacher) -> None:
+    tr = _student(tmp_path, teacher, "runner.max_iterations=2")
+    path = tr.learn()["checkpoint"]
+    again = Trainer(tr.cfg, "cpu", tmp_path, resume_from=path, quiet=True)
+    assert again.iteration == 2
+    for a, b in zip(again.alg.student.parameters(), tr.alg.student.parameters(), strict=True):
+        torch.testing.assert_close(a, b)
+
+
+def test_a_teacher_of_another_observation_is_one_line(tmp_path) -> None:
+    cfg = load_task_config("race_circle_plane", [*SMALL, "runner.max_iterations=1"])
+    other = Trainer(cfg, "cpu", tmp_path / "t", quiet=True).learn()["checkpoint"]
+    with pytest.raises(CheckpointError, match="does not observe this task's critic group"):
+        _student(tmp_path / "s", other)
+
+
+def test_distillation_config_errors_name_the_key(teacher) -> None:
+    with pytest.raises(ConfigError, match="distillation.gradient_length"):
+        load_task_config("race_circle_camera", [f"distillation.teacher={teacher}", "distillation.gradient_length=5"])
+    with pytest.raises(ConfigError, match="distillation.learning_rate"):
+        load_task_config("race_circle_camera", ["distillation.learning_rate=0"])
