@@ -253,12 +253,18 @@ class Trainer:
             wall_s=self.wall_s,
             collect_s=collect_s,
             learn_s=update_s,
-            action_std=float(self.alg.get_policy().output_std.mean().detach()),
+            action_std=self._action_std(),
             learning_rate=float(self.alg.learning_rate),
             **{f"loss_{k}": float(v) for k, v in losses.items()},
         )
         self.history.append(metrics)
         return metrics
+
+    def _action_std(self) -> float:
+        """The policy's mean sampling std; NaN under distillation, whose rollouts do not sample."""
+        if self.cfg.distillation.teacher is not None:
+            return math.nan
+        return float(self.alg.get_policy().output_std.mean().detach())
 
     def _check_goal(self, metrics: dict) -> bool:
         """Record the first iteration that meets the goal; True on that iteration."""

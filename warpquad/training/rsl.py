@@ -7,7 +7,9 @@ import io
 from pathlib import Path
 
 import torch
+from rsl_rl.algorithms import Distillation
 from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
 
 from warpquad import distributed
 from warpquad.config import TaskConfig
@@ -55,6 +57,22 @@ def _critic_cfg(cfg: TaskConfig) -> dict:
     }
 
 
+class Distill(Distillation):
+    """rsl-rl's Distillation, rolling out the student's deterministic actions (plain DAgger).
+
+    Behaviour cloning fits only the action mean: a Beta's concentration, hence its sampling noise,
+    stays where it started (std ~0.4 of the action range), and with sampled actions every rollout
+    crashed (crash rate 1.0 over 100 iterations, BENCHMARKS.md); the deterministic policy is also
+    the one that flies in play.py.
+    """
+
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        self.transition.actions = self.student(obs).detach()
+        self.transition.privileged_actions = self.teacher(obs).detach()
+        self.transition.observations = obs
+        return self.transition.actions
+
+
 def teacher_config(cfg: TaskConfig) -> TaskConfig:
     """The resolved config of the run the distillation's teacher checkpoint comes from."""
     from warpquad.training.checkpoint import checkpoint_config, load_checkpoint
@@ -77,7 +95,7 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             **common,
             "obs_groups": {"student": actor_groups, "teacher": ["critic"]},
             "algorithm": {
-                "class_name": "Distillation",
+                "class_name": Distill,
                 "num_learning_epochs": d.num_learning_epochs,
                 "gradient_length": d.gradient_length,
                 "learning_rate": d.learning_rate,
