@@ -62,13 +62,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from warpquad.evaluation import evaluate, perturbation_overrides
         from warpquad.playback import export, load_policy, rollout
+        from warpquad.tasks.race.config import track_overrides
         from warpquad.training import checkpoint_config, load_checkpoint
 
         device = pick_device(args.device)
         overrides = list(args.overrides)
         if args.track:
             # The track replaces whatever the policy trained on: one track, a list or generated ones.
-            overrides += [f"race.track={args.track}", "race.tracks=[]", "race.generator=[]"]
+            overrides += track_overrides(args.track)
         cfg = checkpoint_config(Path(args.checkpoint), load_checkpoint(args.checkpoint))
         race = cfg.task == "race"
         # The rollout flies the nominal vehicle, whatever randomisation the policy trained under.

@@ -50,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         from warpquad.distributed import shutdown_process_group
         from warpquad.schema import to_dict
         from warpquad.tasks import config_from_dict, load_task_config
+        from warpquad.tasks.race.config import track_overrides
         from warpquad.training import Trainer, checkpoint_config, latest_checkpoint, load_checkpoint, new_run_dir
 
         device = pick_device(args.device)
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
                 overrides.append(f"{key}={value}")
         if args.track:
             # One track, replacing the task's own (a single track, a list or generated ones).
-            overrides += [f"race.track={args.track}", "race.tracks=[]", "race.generator=[]"]
+            overrides += track_overrides(args.track)
         if args.teacher:
             overrides.append(f"distillation.teacher={json.dumps(str(Path(args.teacher).resolve()))}")
         if args.no_graph:

@@ -13,7 +13,6 @@ them), one row per track, with the lap time over a specialist checkpoint's where
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import fields
 from pathlib import Path
@@ -25,6 +24,7 @@ from warpquad.errors import ConfigError
 from warpquad.randomize import RandomizeConfig
 from warpquad.schema import TRACK_DIR, read_yaml
 from warpquad.tasks.race import RaceEnv
+from warpquad.tasks.race.config import track_overrides
 from warpquad.tracks import load_track
 
 # name -> overrides, given the checkpoint's config (the delay is a time, the policy rate may vary).
@@ -197,12 +197,6 @@ def expand_tracks(specs: Iterable[str]) -> list[str]:
         else:
             out.append(spec)
     return out
-
-
-def track_overrides(track: str) -> list[str]:
-    """The overrides of `play.py --track`: this one track replaces whatever the policy trained on
-    (one track, a list or generated ones). The value is quoted so that any path reads as a string."""
-    return [f"race.track={json.dumps(track)}", "race.tracks=[]", "race.generator=[]"]
 
 
 def lap_ratio(generalist_s: float | None, specialist_s: float | None) -> float | None:

@@ -7,6 +7,7 @@ the C export's header and `play.py --export`'s docs list them.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -52,6 +53,13 @@ RACE_SLOTS = (
     Slot("last_action", ("_THRUST", "_ROLL", "_PITCH", "_YAW"), "the previous policy output", ("obs_last_action",)),
 )
 """The race observation: the recipe's 13-d state and the target gate (16-d), then the options."""
+
+
+def track_overrides(track: str) -> list[str]:
+    """The overrides of `--track` (train.py, play.py, bench/track_eval.py): this one track replaces
+    the task's own (one track, a list or generated ones). The value is quoted so that any name or
+    path reads as a string."""
+    return [f"race.track={json.dumps(track)}", "race.tracks=[]", "race.generator=[]"]
 
 
 @dataclass
