@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 import yaml
+from rsl_rl.algorithms import Distillation
 
 from warpquad.config import TaskConfig
 from warpquad.errors import CheckpointError
@@ -45,9 +46,10 @@ def load_weights(alg: Any, ckpt: dict, path: Path, env: WarpEnv, task: str, opti
     """Load a checkpoint's actor and critic (and optimizer) into PPO, or its actor as the student
     (and its teacher, if it has one) into Distillation; a shape mismatch is one line."""
     try:
-        if hasattr(alg, "teacher"):  # rsl-rl's Distillation: our checkpoints name the student 'actor'
+        if isinstance(alg, Distillation):  # our checkpoints name the student 'actor'
             student = {"student_state_dict": ckpt["actor_state_dict"], **ckpt}
-            alg.load(student, {"student": True, "teacher": "teacher_state_dict" in ckpt, "optimizer": optimizer}, True)
+            parts = {"student": True, "teacher": "teacher_state_dict" in ckpt, "optimizer": optimizer}
+            alg.load(student, parts, strict=True)
         else:
             critic = "critic_state_dict" in ckpt  # a distilled student may come without one
             alg.load(ckpt, {"actor": True, "critic": critic, "optimizer": optimizer}, strict=True)
