@@ -376,7 +376,7 @@ def test_generator_yaml_keys() -> None:
 
 
 def test_other_errors_are_config_errors() -> None:
-    with pytest.raises(ConfigError, match="known: cf2, racer"):
+    with pytest.raises(ConfigError, match="known: cf2, course40, hall, racer, room, studio"):
         preset("nope")
     with pytest.raises(ConfigError, match="'seed'"):
         generate_track(TrackGenConfig(), -1)

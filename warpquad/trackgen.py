@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from warpquad.errors import ConfigError
-from warpquad.schema import from_dict, require
+from warpquad.schema import CFG_DIR, from_dict, read_yaml, require
 from warpquad.tracks import Gate, Track
 
 _HORIZONTAL_EPS = 1e-6
@@ -164,104 +164,18 @@ class TrackGenConfig:
         return int(n[0]), int(n[1])
 
 
-PRESETS: dict[str, dict[str, Any]] = {
-    "cf2": {},
-    "racer": {
-        "n_gates": [6, 10],
-        "min_spacing": 6.0,
-        "max_spacing": 13.0,
-        "height_range": [1.0, 4.0],
-        "max_turn": 1.75,
-        "max_climb": 0.4,
-        "gate_size": [1.5, 1.5],
-        "split_s_prob": 0.25,
-        "split_s_drop": 2.0,
-        "min_clearance": 3.0,
-        "start_distance": 4.0,
-        "world_margin": 3.0,
-        "floor": 0.05,
-    },
-    "room": {
-        "arena": [5.0, 3.0, 2.7],
-        "n_gates": [3, 6],
-        "min_spacing": 1.0,
-        "max_spacing": 2.5,
-        "height_range": [0.42, 1.8],
-        "max_turn": 2.4,
-        "max_climb": 0.5,
-        "gate_size": [0.4, 0.4],
-        "gate_scale": [1.0, 1.5],
-        "min_clearance": 0.9,
-        "start_distance": 0.8,
-        "start_height": 0.1,
-        "world_margin": 0.4,
-    },
-    "studio": {
-        "arena": [10.0, 6.0, 3.5],
-        "n_gates": [3, 8],
-        "min_spacing": 1.5,
-        "max_spacing": 4.0,
-        "height_range": [0.55, 2.3],
-        "max_turn": 2.4,
-        "max_climb": 0.5,
-        "gate_size": [0.4, 0.4],
-        "gate_scale": [1.0, 2.0],
-        "split_s_prob": 0.1,
-        "split_s_drop": 1.0,
-        "min_clearance": 1.0,
-        "start_distance": 1.2,
-        "start_height": 0.1,
-        "world_margin": 0.6,
-    },
-    "hall": {
-        "arena": [15.0, 15.0, 5.0],
-        "n_gates": [4, 8],
-        "min_spacing": 2.5,
-        "max_spacing": 7.0,
-        "height_range": [0.7, 3.0],
-        "max_turn": 2.2,
-        "max_climb": 0.45,
-        "gate_size": [0.5, 0.5],
-        "gate_scale": [1.0, 2.0],
-        "split_s_prob": 0.15,
-        "split_s_drop": 1.2,
-        "min_clearance": 1.5,
-        "start_distance": 2.0,
-        "start_height": 0.1,
-        "world_margin": 1.0,
-    },
-    "course40": {
-        "arena": [40.0, 40.0, 8.0],
-        "n_gates": [5, 10],
-        "min_spacing": 5.0,
-        "max_spacing": 15.0,
-        "height_range": [0.9, 4.0],
-        "max_turn": 2.0,
-        "max_climb": 0.4,
-        "gate_size": [1.0, 1.0],
-        "gate_scale": [1.0, 1.5],
-        "split_s_prob": 0.2,
-        "split_s_drop": 2.0,
-        "min_clearance": 3.0,
-        "start_distance": 4.0,
-        "start_height": 0.2,
-        "world_margin": 3.0,
-    },
-}
-"""Overrides of the TrackGenConfig defaults, from a Crazyflie room to 40 m courses, so that one
-policy can be trained across gate sizes 0.4-1.5 m and arenas 5-40 m:
+PRESET_DIR = CFG_DIR / "generators"
+"""The named presets, one YAML file each: overrides of the TrackGenConfig defaults, from a Crazyflie
+room to 40 m courses, so that one policy can be trained across gate sizes 0.4-1.5 m and arenas
+5-40 m (cf2, racer, room, studio, hall, course40; each file's header says what it is)."""
 
-- `cf2`: Crazyflie in open air at circle.yaml scale, 1 m gates 2-3.5 m apart.
-- `racer`: 5-inch racer in open air at split_s.yaml scale, 1.5 m gates 6-13 m apart, split-S pairs.
-- `room`: Crazyflie in a 5 x 3 x 2.7 m room whose walls are the crash box: 3-6 gates of 0.4-0.6 m,
-  1-2.5 m apart, 0.42-1.8 m up (the largest gate's frame, with a 0.1 m border, clears the floor),
-  hairpins (a 3-gate loop needs 135 deg turns), taking off from the floor 0.8 m before gate 0.
-- `studio`: a 10 x 6 x 3.5 m studio: 3-8 gates of 0.4-0.8 m, 1.5-4 m apart, 0.55-2.3 m up, a
-  few split-S pairs.
-- `hall`: a 15 x 15 x 5 m hall: 4-8 gates of 0.5-1.0 m, 2.5-7 m apart, 0.7-3 m up, split-S pairs.
-- `course40`: a 40 x 40 x 8 m course: 5-10 gates of 1.0-1.5 m, 5-15 m apart, from 0.9 m (the
-  largest gate's frame just off the floor) to 4 m up, climbs and dives, split-S pairs.
-"""
+
+def _read_presets() -> dict[str, dict[str, Any]]:
+    return {path.stem: read_yaml(path) for path in sorted(PRESET_DIR.glob("*.yaml"))}
+
+
+PRESETS: dict[str, dict[str, Any]] = _read_presets()
+"""Preset name -> its overrides, as read from PRESET_DIR."""
 
 
 def preset(name: str, **overrides: Any) -> TrackGenConfig:

@@ -95,7 +95,8 @@ class HoverConfig:
 
 @dataclass
 class HoverTaskConfig(QuadTaskConfig):
-    """Stage 2: fly to a fixed target and stay there."""
+    """Stage 2: fly to a fixed target and stay there. `hover:` names the targets, `reset:` draws the
+    initial states, and `termination:` sets the episode length and the world box that is a crash."""
 
     task: Literal["hover"] = "hover"
     termination: HoverTerminationConfig = field(default_factory=HoverTerminationConfig)

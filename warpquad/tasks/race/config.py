@@ -70,7 +70,7 @@ class TrackGeneratorConfig(TrackGenConfig):
     n_gates: list[int] = field(default_factory=lambda: [6, 10])
     """Inclusive [low, high] gate count (a split-S pair counts 2), drawn per track; [n, n] for n."""
     preset: str | None = None
-    """A named preset of `warpquad.trackgen.PRESETS` (room, cf2, racer, ...) whose limits this level
+    """A named preset (`warpquad/cfg/generators/<name>.yaml`: room, cf2, racer, ...) whose limits this level
     starts from; the keys the level sets override it. None: TrackGenConfig's defaults (cf2)."""
     num_tracks: int = 64
     """Tracks of this level, generated with seeds seed, seed + 1, ..."""
