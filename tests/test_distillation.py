@@ -65,6 +65,37 @@ def test_the_student_learns_the_teachers_actions(tmp_path, teacher) -> None:
         torch.testing.assert_close(v, ckpt["critic_state_dict"][k])
 
 
+def test_shuffled_minibatches_learn_the_teachers_actions(tmp_path, teacher) -> None:
+    tr = _student(tmp_path, teacher, "distillation.num_mini_batches=4")
+    tr.learn(8)
+    loss = [h["loss_behavior"] for h in tr.history]
+    assert loss[0] > 0.05 and sum(loss[-2:]) / 2 < 0.6 * loss[0], loss
+
+
+def test_the_teacher_flies_first_then_a_mixture_then_the_student(tmp_path, teacher) -> None:
+    tr = _student(tmp_path, teacher, "distillation.teacher_iterations=2", "runner.max_iterations=1")
+    obs = tr.env.get_observations()
+    with torch.inference_mode():
+        student, teacher_actions = tr.alg.student(obs), tr.alg.teacher(obs)
+        assert (student - teacher_actions).abs().amin(dim=1).gt(1e-3).all()  # every env tells them apart
+        flown = {}
+        for updates in (0, 1, 2):
+            tr.alg.num_updates = updates
+            flown[updates] = tr.alg.act(obs)
+            # What the student learns from is always the teacher's action.
+            torch.testing.assert_close(tr.alg.transition.privileged_actions, teacher_actions)
+            tr.alg.transition.clear()
+    torch.testing.assert_close(flown[0], teacher_actions)
+    torch.testing.assert_close(flown[2], student)
+    by_teacher = (flown[1] == teacher_actions).all(dim=1)
+    assert torch.where(by_teacher[:, None], teacher_actions, student).equal(flown[1])
+    assert 4 <= int(by_teacher.sum()) <= 28  # about half of 32 envs (beta 0.5)
+    # A resumed run goes on with the schedule where it stopped.
+    path = tr.learn()["checkpoint"]
+    again = Trainer(tr.cfg, "cpu", tmp_path, resume_from=path, quiet=True)
+    assert again.alg.num_updates == 1 and again.alg.teacher_share() == 0.5
+
+
 def test_resume_keeps_student_and_teacher(tmp_path, teacher) -> None:
     tr = _student(tmp_path, teacher, "runner.max_iterations=2")
     path = tr.learn()["checkpoint"]
@@ -86,3 +117,5 @@ def test_distillation_config_errors_name_the_key(teacher) -> None:
         load_task_config("race_circle_camera", [f"distillation.teacher={teacher}", "distillation.gradient_length=5"])
     with pytest.raises(ConfigError, match="distillation.learning_rate"):
         load_task_config("race_circle_camera", ["distillation.learning_rate=0"])
+    with pytest.raises(ConfigError, match="distillation.teacher_iterations"):
+        load_task_config("race_circle_camera", ["distillation.teacher_iterations=-1"])

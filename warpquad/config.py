@@ -187,11 +187,21 @@ class DistillationConfig:
     """Gradient norm clip."""
     loss_type: Literal["mse", "huber"] = "mse"
     """Behaviour-cloning loss between the student's and the teacher's deterministic actions."""
+    num_mini_batches: int = 0
+    """0: rsl-rl's batches, one rollout step of every env each (`gradient_length` of them per
+    gradient step); N: each epoch shuffles the rollout's steps x envs samples into N minibatches,
+    a gradient step each, so that no batch is one instant of every env."""
+    teacher_iterations: int = 0
+    """DAgger's mixture: at iteration i < this, each env flies the teacher's action at each step with
+    probability 1 - i / this (the student's otherwise), so that the first rollouts are whole laps
+    instead of the untrained student's crashes; 0: the student flies from the start."""
 
     def __post_init__(self) -> None:
         require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
         require(self.gradient_length >= 1, "gradient_length", "must be >= 1")
         require(self.learning_rate > 0, "learning_rate", "must be > 0")
+        require(self.num_mini_batches >= 0, "num_mini_batches", "must be >= 0")
+        require(self.teacher_iterations >= 0, "teacher_iterations", "must be >= 0")
 
 
 @dataclass

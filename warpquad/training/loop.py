@@ -35,7 +35,7 @@ from warpquad.training.report import (
     summary_writer,
     write_summary,
 )
-from warpquad.training.rsl import make_runner
+from warpquad.training.rsl import Distill, make_runner
 
 # Counters of episode_stats() that weight the means (goal window), not metrics of their own.
 EPISODE_COUNTERS = ("episodes", "time_outs")
@@ -159,6 +159,8 @@ class Trainer:
             self.wall_s = float(ckpt.get("wall_s", 0.0))
             self.history = list(ckpt.get("history", []))
             self.goal = ckpt.get("goal")
+            if isinstance(self.alg, Distill):  # its teacher mixture goes by rsl-rl's update count
+                self.alg.num_updates = self.iteration
             env_state = ckpt.get("env_state")
             if env_state and hasattr(self.env, "load_state_dict"):
                 self.env.load_state_dict(env_state)

@@ -5,11 +5,13 @@ from __future__ import annotations
 import contextlib
 import io
 from pathlib import Path
+from typing import Any
 
 import torch
 from rsl_rl.algorithms import Distillation
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
+from torch import nn
 
 from warpquad import distributed
 from warpquad.config import TaskConfig
@@ -58,7 +60,8 @@ def _critic_cfg(cfg: TaskConfig) -> dict:
 
 
 class Distill(Distillation):
-    """rsl-rl's Distillation, rolling out the student's deterministic actions (plain DAgger).
+    """rsl-rl's Distillation, rolling out the student's deterministic actions (plain DAgger), with
+    an optional teacher mixture in the first iterations and optional shuffled minibatches.
 
     Behaviour cloning fits only the action mean: a Beta's concentration, hence its sampling noise,
     stays where it started (std ~0.4 of the action range), and with sampled actions every rollout
@@ -66,11 +69,54 @@ class Distill(Distillation):
     the one that flies in play.py.
     """
 
+    def __init__(self, *args: Any, num_mini_batches: int = 0, teacher_iterations: int = 0, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.num_mini_batches = num_mini_batches
+        self.teacher_iterations = teacher_iterations
+
+    def teacher_share(self) -> float:
+        """The probability that an env flies the teacher's action this iteration (DAgger's beta)."""
+        if self.teacher_iterations == 0:
+            return 0.0
+        return max(0.0, 1.0 - self.num_updates / self.teacher_iterations)
+
     def act(self, obs: TensorDict) -> torch.Tensor:
-        self.transition.actions = self.student(obs).detach()
-        self.transition.privileged_actions = self.teacher(obs).detach()
+        student = self.student(obs).detach()
+        teacher = self.teacher(obs).detach()
+        self.transition.actions = student
+        self.transition.privileged_actions = teacher
         self.transition.observations = obs
-        return self.transition.actions
+        beta = self.teacher_share()
+        if beta == 0.0:
+            return student
+        flies_teacher = torch.rand(student.shape[0], 1, device=student.device) < beta
+        return torch.where(flies_teacher, teacher, student)
+
+    def update(self) -> dict[str, float]:
+        if self.num_mini_batches == 0:
+            return super().update()
+        # Shuffled minibatches over the whole rollout (a feed-forward student has no hidden state).
+        self.num_updates += 1
+        obs = self.storage.observations.flatten(0, 1)
+        target = self.storage.privileged_actions.flatten(0, 1)
+        size = target.shape[0] // self.num_mini_batches
+        total = torch.zeros((), device=target.device)
+        for _ in range(self.num_learning_epochs):
+            order = torch.randperm(target.shape[0], device=target.device)
+            for k in range(self.num_mini_batches):
+                idx = order[k * size : (k + 1) * size]
+                loss = self.loss_fn(self.student(obs[idx]), target[idx])
+                self.optimizer.zero_grad()
+                loss.backward()
+                if self.is_multi_gpu:
+                    self.reduce_parameters()
+                if self.max_grad_norm:
+                    nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
+                self.optimizer.step()
+                total += loss.detach()
+        self.student.update_normalization(obs)
+        self.storage.clear()
+        return {"behavior": float(total) / (self.num_learning_epochs * self.num_mini_batches)}
 
 
 def teacher_config(cfg: TaskConfig) -> TaskConfig:
@@ -101,6 +147,8 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
                 "learning_rate": d.learning_rate,
                 "max_grad_norm": d.max_grad_norm,
                 "loss_type": d.loss_type,
+                "num_mini_batches": d.num_mini_batches,
+                "teacher_iterations": d.teacher_iterations,
             },
             "student": _actor_cfg(cfg),
             "teacher": _actor_cfg(teacher),
