@@ -8,6 +8,11 @@ work (the synchronizations themselves cost a little, so the sum is slightly abov
 free-running iteration of the trainer, which is printed too). Medians over iterations, the
 first (warm-up) iterations dropped.
 
+How far the update is from the hardware: the FLOP of one update (matmuls and convolutions,
+forward and backward, counted by torch's `FlopCounterMode` on one extra update; elementwise work
+is not counted), the FLOP/s that gives at the update's median time, and its fraction of this
+device's measured peak (the best of square float32 matmuls timed here with the update's threads).
+
     python bench/iteration_profile.py --task hover --device cpu
     python bench/iteration_profile.py --task race_circle --device cuda --set num_envs=16384
 """
@@ -49,6 +54,34 @@ class PhaseClock:
         self.t = now
 
 
+def matmul_peak(device: str, sizes: tuple[int, ...] = (512, 1024, 2048), reps: int = 5) -> float:
+    """The best float32 FLOP/s of square matmuls on this device (the update's thread count)."""
+    best = 0.0
+    for n in sizes:
+        a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
+        sync = torch.cuda.synchronize if torch.device(device).type == "cuda" else (lambda: None)
+        a @ b
+        times = []
+        for _ in range(reps):
+            sync()
+            t0 = time.perf_counter()
+            a @ b
+            sync()
+            times.append(time.perf_counter() - t0)
+        best = max(best, 2 * n**3 / min(times))
+    return best
+
+
+def update_flop(tr: Trainer) -> int:
+    """Matmul and convolution FLOP of one PPO update (forward and backward), on a fresh rollout."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    tr.collect()
+    with FlopCounterMode(display=False) as counter:
+        tr.update()
+    return int(counter.get_total_flops())
+
+
 def profile(task: str, device: str, overrides: list[str], iters: int, warmup: int) -> dict:
     cfg = load_task_config(task, overrides, device=device)
     with tempfile.TemporaryDirectory() as tmp:
@@ -68,6 +101,8 @@ def profile(task: str, device: str, overrides: list[str], iters: int, warmup: in
             t_it = time.perf_counter() - t0
             if it >= warmup:
                 rows.append({**clock.totals, "update": u1 - u0, "iteration": t_it})
+        flop = update_flop(tr)
+        peak = matmul_peak(tr.device)
         # Free-running iterations (no per-phase syncs) of the trainer itself, for comparison.
         tr.learn(num_iterations=warmup + iters)
         free = statistics.median(h["collect_s"] + h["learn_s"] for h in tr.history[warmup:])
@@ -84,6 +119,9 @@ def profile(task: str, device: str, overrides: list[str], iters: int, warmup: in
         "median_s": med,
         "free_running_iteration_s": free,
         "env_steps_per_s_free": n / free,
+        "update_flop": flop,
+        "update_flop_per_s": flop / med["update"],
+        "matmul_peak_flop_per_s": peak,
     }
 
 
@@ -118,6 +156,12 @@ def main() -> None:
     print(
         f"{'free-running iteration':<22} {r['free_running_iteration_s']:>8.3f}  "
         f"({r['env_steps_per_s_free'] / 1e3:,.0f}k env steps/s incl. PPO)"
+    )
+    achieved = r["update_flop_per_s"]
+    print(
+        f"PPO update: {r['update_flop'] / 1e9:,.1f} GFLOP (matmuls and convolutions) in {m['update']:.3f} s = "
+        f"{achieved / 1e9:,.1f} GFLOP/s, {achieved / r['matmul_peak_flop_per_s']:.1%} of this device's "
+        f"measured matmul peak ({r['matmul_peak_flop_per_s'] / 1e9:,.1f} GFLOP/s)"
     )
     if args.json:
         r["device_name"] = name
