@@ -2,9 +2,10 @@
 # Issue 24 on one GPU, in two back-to-back calls on a warm machine (each writes to $OUT as it goes):
 #   STAGE=start   the FPV camera's cost per env step (off vs on, 4,096 and 16,384 envs), then three
 #                 default race_circle_camera runs (seeds 0-2) started side by side in their own
-#                 process sessions, so they outlive the call; it watches them for WATCH_S seconds.
-#   STAGE=collect waits for the runs (at most WAIT_S seconds), evaluates each seed's last checkpoint
-#                 deterministically (24 s from the start pose; 100 random-start and 100 perturbed
+#                 process sessions, so they outlive the call; it watches them for WATCH_S seconds
+#                 (or until the epoch second DEADLINE).
+#   STAGE=collect waits for the runs (at most WAIT_S seconds, then stops them with SIGINT),
+#                 evaluates each seed's last checkpoint deterministically (24 s from the start pose; 100 random-start and 100 perturbed
 #                 start-pose episodes) and packs logs, summaries and evaluations into $OUT/seeds.tgz.
 # A run still going after TRAIN_S seconds is stopped with SIGINT, which saves its checkpoint.
 #   OUT=/tmp/out STAGE=start bash bench/gpu_camera_seeds.sh
@@ -24,7 +25,7 @@ running() { pgrep -f "train.py --task race_circle_camera" > /dev/null; }
 case ${STAGE:-start} in
 start)
   nvidia-smi --query-gpu=name,memory.total --format=csv,noheader > "$out/gpu.txt"
-  python bench/options_cost.py --task race_circle_camera --device cuda --num-envs 4096 16384 \
+  timeout "${COST_S:-240}" python bench/options_cost.py --task race_circle_camera --device cuda --num-envs 4096 16384 \
     --set camera.enabled=false --variant camera=camera.enabled=true --iters 50 --repeats 7 \
     --json "$out/cost.jsonl" > "$out/cost.txt" 2>&1
   date -u +%s > "$runs/t0"
@@ -32,7 +33,7 @@ start)
     setsid nohup timeout -s INT "${TRAIN_S:-800}" python train.py --task race_circle_camera --device cuda \
       --seed "$s" --log-dir "$runs/seed$s" > "$runs/train_$s.log" 2>&1 < /dev/null &
   done
-  end=$(( $(date -u +%s) + ${WATCH_S:-300} ))
+  end=${DEADLINE:-$(( $(date -u +%s) + ${WATCH_S:-300} ))}
   while running && (( $(date -u +%s) < end )); do sleep 15; progress > "$out/progress.txt"; done
   progress > "$out/progress.txt"
   cat "$out/cost.txt" "$out/progress.txt"
@@ -40,6 +41,8 @@ start)
 collect)
   end=$(( $(date -u +%s) + ${WAIT_S:-420} ))
   while running && (( $(date -u +%s) < end )); do sleep 10; progress > "$out/progress.txt"; done
+  pkill -INT -f "train.py --task race_circle_camera"  # runs still going save their checkpoint and stop
+  while running; do sleep 2; done
   echo "trainings ended $(( $(date -u +%s) - $(cat "$runs/t0") )) s after their start" > "$out/progress.txt"
   progress >> "$out/progress.txt"
   for s in 0 1 2; do
