@@ -335,6 +335,23 @@ def test_the_actor_sees_frames_imu_and_last_action_and_no_state():
     np.testing.assert_array_equal(obs["camera"][0].numpy(), env.camera_frames(0))
 
 
+def test_the_actor_can_go_without_its_last_action() -> None:
+    from warpquad.errors import ConfigError
+    from warpquad.observation import columns
+    from warpquad.tasks import load_task_config
+    from warpquad.tasks.race.config import RACE_SLOTS
+    from warpquad.tasks.race.types import RaceObsColumns
+
+    env = _camera_env(4, "camera.last_action=false")
+    obs, *_ = env.step(torch.rand(4, 4) * 2 - 1)
+    assert [s.name for s in env.cfg.actor_slots()] == ["rate", "acc"]
+    cols = columns(RaceObsColumns, RACE_SLOTS, env.cfg.race)
+    expect = torch.cat([obs["critic"][:, cols.rate : cols.rate + 3], obs["critic"][:, cols.acc : cols.acc + 3]], 1)
+    assert torch.equal(obs["policy"], expect)
+    with pytest.raises(ConfigError, match="camera.imu"):
+        load_task_config("race_circle_camera", ["camera.last_action=false", "camera.imu=false"])
+
+
 def test_the_frames_are_newest_first_and_a_new_episode_repeats_its_first():
     env = _camera_env(8, "race.start_gate=random")
     obs, _ = env.reset()

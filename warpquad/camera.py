@@ -75,6 +75,9 @@ class CameraConfig:
     imu: bool = True
     """The actor also sees the IMU: gyro (with `randomize.rate_bias` and `obs_noise.rates`) and the
     accelerometer (with `obs_noise.acceleration`)."""
+    last_action: bool = True
+    """The actor also sees its previous action. Off for a distillation's student: fed the teacher's
+    previous action, a student learns to copy it and cannot fly alone (BENCHMARKS.md, issue 24)."""
 
     def __post_init__(self) -> None:
         require(self.width >= 4 and self.height >= 4, "width/height", "must be >= 4 pixels")
@@ -84,6 +87,7 @@ class CameraConfig:
         require(self.near > 0.0, "near", "must be > 0")
         require(self.edge_px > 0.0, "edge_px", "must be > 0")
         require(self.frames >= 1, "frames", "must be >= 1")
+        require(self.imu or self.last_action, "imu", "the actor needs the IMU or its last action beside the frames")
 
     @property
     def focal_px(self) -> float:

@@ -231,7 +231,7 @@ class RaceTaskConfig(QuadTaskConfig):
 
     def actor_slots(self) -> list[Slot]:
         """What the actor sees beside the camera: the IMU (gyro, accelerometer) and its last action."""
-        names = ("rate", "acc", "last_action") if self.camera.imu else ("last_action",)
+        names = ("rate", "acc") * self.camera.imu + ("last_action",) * self.camera.last_action
         return [s for s in RACE_SLOTS if s.name in names]
 
     def observation(self) -> list[Slot]:
