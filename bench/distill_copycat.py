@@ -15,6 +15,7 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
+from warpquad.observation import width
 from warpquad.playback import load_policy
 
 
@@ -25,8 +26,9 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int) -> d
     env = st.env
     sees_last = st.cfg.camera.last_action
     obs = env.get_observations()
-    n = obs["policy"].shape[1]
-    last = slice(n - 4, n)  # the last action is the actor vector's last slot (actor_slots' order)
+    slots = st.cfg.actor_slots()  # the actor vector's layout, in order
+    start = width(slots[: [s.name for s in slots].index("last_action")]) if sees_last else 0
+    last = slice(start, start + env.num_actions)
     sums = dict.fromkeys(("student", "zeroed", "shuffled", "copy"), 0.0)
     executed = []
     prev = torch.zeros(env.num_envs, env.num_actions)
