@@ -92,6 +92,9 @@ class PPOConfig:
     """Gradient norm clip."""
     use_clipped_value_loss: bool = True
     """Clip value updates to +-clip_param (slows critics whose returns are large, e.g. +1 per step)."""
+    lean_update: bool = False
+    """rsl-rl's losses with less work per minibatch (`warpquad.training.ppo.LeanPPO`): observations
+    normalised once, no discarded action sample, closed-form distribution terms."""
 
 
 @dataclass

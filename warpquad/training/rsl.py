@@ -18,6 +18,7 @@ from warpquad.config import TaskConfig
 from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
 from warpquad.errors import ConfigError
+from warpquad.training.ppo import LeanPPO
 
 
 def _actor_cfg(cfg: TaskConfig) -> dict:
@@ -157,7 +158,7 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
         **common,
         "obs_groups": {"actor": actor_groups, "critic": ["critic"]},
         "algorithm": {
-            "class_name": "PPO",
+            "class_name": LeanPPO if p.lean_update else "PPO",
             "learning_rate": p.learning_rate,
             "schedule": p.schedule,
             "desired_kl": p.desired_kl,

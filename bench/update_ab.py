@@ -1,0 +1,82 @@
+"""rsl-rl's PPO.update against LeanPPO.update, side by side on the same stored rollouts.
+
+Builds the task's trainer with `ppo.lean_update=true`, runs warm-up iterations, then per round
+collects one rollout and times both updates of it from the same weights, optimizer state and RNG
+seed, in alternating order (each update is restored before the other runs). Prints the median
+update time of each, the ratio, and the largest weight difference between the two results.
+
+    python bench/update_ab.py --task race_circle --device cpu --rounds 7
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import tempfile
+import time
+
+import torch
+from rsl_rl.algorithms import PPO
+
+from warpquad.tasks import load_task_config
+from warpquad.training import Trainer
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="race_circle")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--rounds", type=int, default=7)
+    p.add_argument("--warmup", type=int, default=2)
+    args = p.parse_args()
+
+    cfg = load_task_config(args.task, [*args.overrides, "ppo.lean_update=true"])
+    tr = Trainer(cfg, args.device, tempfile.mkdtemp(), quiet=True)
+    alg = tr.alg
+    sync = torch.cuda.synchronize if torch.device(tr.device).type == "cuda" else (lambda: None)
+    assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
+    for _ in range(args.warmup):
+        tr.collect()
+        tr.update()
+
+    times: dict[str, list[float]] = {"rsl_rl": [], "lean": []}
+    diffs = []
+    for r in range(args.rounds):
+        tr.collect()
+        steps = alg.storage.step
+        state = (alg.actor.state_dict(), alg.critic.state_dict(), alg.optimizer.state_dict(), alg.learning_rate)
+        start = copy.deepcopy(state)
+        order = [("rsl_rl", lambda: PPO.update(alg)), ("lean", alg.update)]
+        if r % 2:
+            order.reverse()
+        result = {}
+        for name, update in order:
+            alg.actor.load_state_dict(start[0])
+            alg.critic.load_state_dict(start[1])
+            alg.optimizer.load_state_dict(start[2])
+            alg.learning_rate = start[3]
+            alg.storage.step = steps
+            torch.manual_seed(r)
+            sync()
+            t0 = time.perf_counter()
+            update()
+            sync()
+            times[name].append(time.perf_counter() - t0)
+            result[name] = [q.detach().clone() for q in alg.actor.parameters()]
+        diffs.append(max(float((a - b).abs().max()) for a, b in zip(result["rsl_rl"], result["lean"], strict=True)))
+
+    ref, lean = statistics.median(times["rsl_rl"]), statistics.median(times["lean"])
+    n = cfg.num_envs * cfg.runner.num_steps_per_env
+    print(
+        f"{args.task} ({tr.device}, {cfg.num_envs} envs, {cfg.ppo.num_learning_epochs} epochs x "
+        f"{cfg.ppo.num_mini_batches} minibatches of {n // cfg.ppo.num_mini_batches}), medians of {args.rounds}:"
+    )
+    print(f"  rsl-rl PPO.update {ref:.3f} s   LeanPPO.update {lean:.3f} s   ratio {ref / lean:.2f}x")
+    print(f"  all: rsl-rl {[round(t, 3) for t in times['rsl_rl']]}, lean {[round(t, 3) for t in times['lean']]}")
+    print(f"  largest actor weight difference after one update: {max(diffs):.2e}")
+
+
+if __name__ == "__main__":
+    main()
