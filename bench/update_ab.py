@@ -32,7 +32,7 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=2)
     args = p.parse_args()
 
-    cfg = load_task_config(args.task, [*args.overrides, "ppo.lean_update=true"])
+    cfg = load_task_config(args.task, [*args.overrides, "ppo.lean_update=true"], device=args.device)
     tr = Trainer(cfg, args.device, tempfile.mkdtemp(), quiet=True)
     alg = tr.alg
     sync = torch.cuda.synchronize if torch.device(tr.device).type == "cuda" else (lambda: None)
@@ -42,7 +42,7 @@ def main() -> None:
         tr.update()
 
     times: dict[str, list[float]] = {"rsl_rl": [], "lean": []}
-    diffs = []
+    diffs, same_lr = [], 0
     for r in range(args.rounds):
         tr.collect()
         steps = alg.storage.step
@@ -64,7 +64,9 @@ def main() -> None:
             update()
             sync()
             times[name].append(time.perf_counter() - t0)
-            result[name] = [q.detach().clone() for q in alg.actor.parameters()]
+            result[name] = [q.detach().clone() for q in alg.actor.parameters()], alg.learning_rate
+        same_lr += result["rsl_rl"][1] == result["lean"][1]
+        result = {k: v[0] for k, v in result.items()}
         diffs.append(max(float((a - b).abs().max()) for a, b in zip(result["rsl_rl"], result["lean"], strict=True)))
 
     ref, lean = statistics.median(times["rsl_rl"]), statistics.median(times["lean"])
@@ -75,7 +77,13 @@ def main() -> None:
     )
     print(f"  rsl-rl PPO.update {ref:.3f} s   LeanPPO.update {lean:.3f} s   ratio {ref / lean:.2f}x")
     print(f"  all: rsl-rl {[round(t, 3) for t in times['rsl_rl']]}, lean {[round(t, 3) for t in times['lean']]}")
-    print(f"  largest actor weight difference after one update: {max(diffs):.2e}")
+    # The adaptive schedule compares the KL with thresholds; where rounding puts the two updates on
+    # either side of one (always at the first minibatch, whose KL is rounding alone) their steps
+    # differ from there on. With ppo.schedule=fixed they agree to rounding.
+    print(
+        f"  largest actor weight difference after one update: {max(diffs):.2e} (median {statistics.median(diffs):.2e});"
+        f" the same final learning rate in {same_lr} of {args.rounds} rounds"
+    )
 
 
 if __name__ == "__main__":

@@ -40,6 +40,9 @@ ppo:
   # hover optimum for the gates; with 4 the policy hovered safely and stopped (issue probe).
   num_mini_batches: 16
   entropy_coef: 0.005
+  # rsl-rl's losses with less per-minibatch work: 1.45x faster updates on the CPU, goal in 68 s
+  # instead of 93 s (median of 3 seeds, same env steps; BENCHMARKS.md, issue 22)
+  lean_update: true
 policy:
   # Beta actions: with a Gaussian the deterministic final checkpoint of seed 1 flew 4.6 gates per
   # episode (3 gates in the 24 s start-pose rollout) against 18.5 in training, its thrust mean at
