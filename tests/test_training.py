@@ -15,9 +15,10 @@ from warpquad.training.report import log_scalars, progress_line
 from .racing import play_race_checkpoint
 
 TINY = ["num_envs=16", "runner.num_steps_per_env=8"]
-# race_circle iterations in CI, of the default 150. Training on the CPU repeats bit for bit; the
-# config's seed 0 flies 6 / 23 / 32 / 38 gates from the start pose after 50 / 60 / 80 / 100
-# iterations (bar: 21), so 80 leaves a margin (BENCHMARKS.md).
+# race_circle iterations in CI, of the default 150. Training on the CPU repeats bit for bit; with
+# rsl-rl's update the config's seed 0 flew 6 / 23 / 32 / 38 gates from the start pose after
+# 50 / 60 / 80 / 100 iterations (bar: 21), so 80 leaves a margin (BENCHMARKS.md); with LeanPPO
+# (race tasks since 2026-12-18) it passes at 80 too.
 RACE_CI_ITERATIONS = 80
 
 
