@@ -51,7 +51,7 @@ def main() -> None:
         order = [("rsl_rl", lambda: PPO.update(alg)), ("lean", alg.update)]
         if r % 2:
             order.reverse()
-        result = {}
+        result, lrs = {}, {}
         for name, update in order:
             alg.actor.load_state_dict(start[0])
             alg.critic.load_state_dict(start[1])
@@ -64,9 +64,9 @@ def main() -> None:
             update()
             sync()
             times[name].append(time.perf_counter() - t0)
-            result[name] = [q.detach().clone() for q in alg.actor.parameters()], alg.learning_rate
-        same_lr += result["rsl_rl"][1] == result["lean"][1]
-        result = {k: v[0] for k, v in result.items()}
+            result[name] = [q.detach().clone() for q in alg.actor.parameters()]
+            lrs[name] = alg.learning_rate
+        same_lr += lrs["rsl_rl"] == lrs["lean"]
         diffs.append(max(float((a - b).abs().max()) for a, b in zip(result["rsl_rl"], result["lean"], strict=True)))
 
     ref, lean = statistics.median(times["rsl_rl"]), statistics.median(times["lean"])
@@ -77,9 +77,10 @@ def main() -> None:
     )
     print(f"  rsl-rl PPO.update {ref:.3f} s   LeanPPO.update {lean:.3f} s   ratio {ref / lean:.2f}x")
     print(f"  all: rsl-rl {[round(t, 3) for t in times['rsl_rl']]}, lean {[round(t, 3) for t in times['lean']]}")
-    # The adaptive schedule compares the KL with thresholds; where rounding puts the two updates on
-    # either side of one (always at the first minibatch, whose KL is rounding alone) their steps
-    # differ from there on. With ppo.schedule=fixed they agree to rounding.
+    # The two agree to 1e-5 on small rollouts (tests/test_lean_ppo.py). On full-size ones rounding
+    # differences grow through Adam's per-weight normalisation (race_circle with ppo.schedule=fixed:
+    # up to 1.5e-2 after one update); the adaptive schedule adds threshold flips of the KL, always
+    # possible at the first minibatch, whose KL is rounding alone.
     print(
         f"  largest actor weight difference after one update: {max(diffs):.2e} (median {statistics.median(diffs):.2e});"
         f" the same final learning rate in {same_lr} of {args.rounds} rounds"

@@ -105,11 +105,6 @@ class LeanPPO(PPO):
             and not self.use_mixed_precision
         )
 
-    @staticmethod
-    def _inputs(model: MLPModel, obs) -> torch.Tensor:
-        """The model's normalised MLP input for every stored sample (its `get_latent`, once)."""
-        return model.obs_normalizer(torch.cat([obs[g] for g in model.obs_groups], dim=-1))
-
     def update(self) -> dict[str, float]:
         if not self._lean():
             return super().update()
@@ -119,7 +114,7 @@ class LeanPPO(PPO):
         indices = torch.randperm(n, requires_grad=False, device=self.device)  # as the storage's generator
         obs = st.observations.flatten(0, 1)
         with torch.no_grad():
-            actor_in, critic_in = self._inputs(actor, obs), self._inputs(critic, obs)
+            actor_in, critic_in = actor.get_latent(obs), critic.get_latent(obs)  # once, not per minibatch
             old_params = tuple(p.flatten(0, 1) for p in st.distribution_params)
             old = beta_old_terms(*old_params) if isinstance(dist, BetaDistribution) else old_params
         actions = st.actions.flatten(0, 1)
