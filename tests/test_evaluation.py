@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -58,10 +60,21 @@ def test_episode_outcomes_are_counted_one_per_env():
     episode); full-down thrust falls from 0.5-1.5 m within it (every env crashes)."""
     still = {f"reset__{k}": 0.0 for k in ("max_tilt_rad", "max_lin_vel", "max_ang_vel")}
     env = warpquad.make_env("hover", num_envs=32, device="cpu", termination__episode_length_s=1.0, **still)
-    hold = run_episodes(env, lambda obs: torch.zeros(32, 4))
+    spawned: list[torch.Tensor] = []
+
+    def hold_policy(obs):
+        if not spawned:  # the first call sees the reset's spawns
+            spawned.append(env.view.qpos[:, :3].clone())
+        return torch.zeros(32, 4)
+
+    hold = run_episodes(env, hold_policy)
     assert hold["episodes"] == 32 and hold["crash_rate"] == 0.0 and hold["success_rate"] == 1.0
+    # Held still, every quad ends its episode about where it spawned.
+    target = torch.tensor(env.cfg.hover.target)
+    assert hold["final_distance_mean"] == pytest.approx(float((spawned[0] - target).norm(dim=1).mean()), abs=0.05)
     fall = run_episodes(env, lambda obs: torch.tensor([[-1.0, 0.0, 0.0, 0.0]]).expand(32, 4))
     assert fall["crash_rate"] == 1.0 and fall["success_rate"] == 0.0
+    assert math.isnan(fall["final_distance_mean"])  # no episode timed out
     assert fall["max_speed_m_s"] > hold["max_speed_m_s"]
 
 

@@ -16,10 +16,10 @@ from .racing import play_race_checkpoint
 
 TINY = ["num_envs=16", "runner.num_steps_per_env=8"]
 # race_circle iterations in CI, of the default 150. Training on the CPU repeats bit for bit; with
-# rsl-rl's update the config's seed 0 flew 6 / 23 / 32 / 38 gates from the start pose after
-# 50 / 60 / 80 / 100 iterations (bar: 21), so 80 leaves a margin (BENCHMARKS.md); with LeanPPO
-# (race tasks since 2026-12-18) it passes at 80 too.
-RACE_CI_ITERATIONS = 80
+# the CPU setting of 2026-12-18 (1,024 envs, 8 minibatches, LeanPPO) the config's seed 0 flew
+# 28 / 34 / 40 / 49 gates from the start pose after 75 / 100 / 125 / 150 iterations, no crash
+# (bar: 21), so 100 leaves a margin (BENCHMARKS.md, issue 22).
+RACE_CI_ITERATIONS = 100
 
 
 @pytest.mark.slow

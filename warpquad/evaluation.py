@@ -170,6 +170,10 @@ def run_episodes(env, policy) -> dict:
         }
     else:
         out["success_rate"] = float((~crashed).float().mean())
+        # The step kernel records the distance at each time-out before the masked reset moves the
+        # quad. Only first episodes time out within the loop (a restart after a crash has less
+        # than an episode left), so this is their mean; NaN when every episode crashed.
+        out["final_distance_mean"] = env.episode_stats(clear=True)["final_distance"]
     return out
 
 

@@ -7,10 +7,13 @@ num_envs: 4096
 # 1,024 envs reached the goal in 45.3 s (median of 3 seeds) against 114-160 s for 4,096, and 512
 # envs with a KL target of 0.02 (bigger adaptive steps) in 28.0 s. 200 iterations of 512 envs are
 # the 2.46M env steps of 100 of 1,024 (the slowest seed reached the goal at iteration 121).
+# A discount of 0.97 instead of 0.99 reached it at iterations 52 / 53 / 56 instead of 73 / 84 /
+# 121 (0.98: 64-71; 0.95 never: it hovers where it starts). The GPU keeps 0.99 until measured.
 devices:
   cpu:
     num_envs: 512
     ppo.desired_kl: 0.02
+    ppo.gamma: 0.97
     runner.max_iterations: 200
 seed: 0
 vehicle: cf2

@@ -2,14 +2,15 @@
 # Random start gate on every reset; the next gate's position is in the observation (16-d).
 task: race
 num_envs: 4096
-# On 2 CPU cores (BENCHMARKS.md, bench/sweep.py): 2,048 envs and a KL target of 0.02 reach the goal
-# in 98 / 89 / 110 s (seeds 0-2) against 150-200 s for 4,096 and 0.01, and the final checkpoints
-# still fly 62 / 64 / 59 gates from the start pose, no crash. Tuned for this task only: the
-# variants below it keep 4,096 envs and 0.01 (their own `devices:` says so).
+# On 2 CPU cores (BENCHMARKS.md, bench/sweep.py, LeanPPO): 1,024 envs, 8 minibatches and a KL
+# target of 0.02 reach the goal in 50 / 48 / 42 s (seeds 0-2) against 62 / 73 / 66 s for 2,048
+# envs and 16 minibatches. Tuned for this task only: the variants below it keep 4,096 envs, 16
+# minibatches and 0.01 (their own `devices:` says so).
 devices:
   cpu:
-    num_envs: 2048
+    num_envs: 1024
     ppo.desired_kl: 0.02
+    ppo.num_mini_batches: 8
 seed: 0
 vehicle: cf2
 sim:

@@ -8,7 +8,7 @@
 # deterministically the light vehicle climbed over the low gates (18% of its nominal gates).
 base: race_circle
 devices:
-  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
+  cpu: {num_envs: 4096, ppo.desired_kl: 0.01, ppo.num_mini_batches: 16}   # race_circle's CPU setting is tuned for it alone
 controller:
   motor_dynamics: true         # cf2 motor_tau 0.03 s, scaled per env below
   # Divide the thrust command by a per-env estimate of measured over commanded specific force (PX4's

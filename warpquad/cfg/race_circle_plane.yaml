@@ -3,7 +3,7 @@
 # policy also sees the next two gates' corners in its body frame and its body-frame velocity.
 base: race_circle
 devices:
-  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
+  cpu: {num_envs: 4096, ppo.desired_kl: 0.01, ppo.num_mini_batches: 16}   # race_circle's CPU setting is tuned for it alone
 race:
   gate_mode: plane
   gate_border: 0.1

@@ -3,7 +3,7 @@
 # Random start gate on every reset; the next gate's position is in the observation (16-d).
 base: race_circle
 devices:
-  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
+  cpu: {num_envs: 4096, ppo.desired_kl: 0.01, ppo.num_mini_batches: 16}   # race_circle's CPU setting is tuned for it alone
 race:
   track: split_s
   # The start-pose take-offs (start_pose_prob 0.2, from race_circle): the issue report had 8 gates
