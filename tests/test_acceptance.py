@@ -19,7 +19,7 @@ from .racing import play_race_checkpoint
 @pytest.mark.slow
 @pytest.mark.parametrize(("task", "min_gates"), [("race_circle", 21), ("race_splits", 12)])
 def test_default_race_run_flies_the_track_from_the_start_pose(task, min_gates, tmp_path):
-    cfg = load_task_config(task)
+    cfg = load_task_config(task, device="cpu")  # what `train.py --task T --device cpu` trains
     Trainer(cfg, "cpu", tmp_path / "run", quiet=True).learn()
     checkpoint = latest_checkpoint(tmp_path / "run")
     assert checkpoint.name == f"model_{cfg.runner.max_iterations - 1}.pt"

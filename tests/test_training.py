@@ -86,7 +86,8 @@ def test_race_circle_flies_the_track_from_the_start_pose(tmp_path):
     (`play.py --steps 1200 --episodes 100`), flies >= 21 gates in 24 s from the track's start pose
     without a crash and crashes in <= 5% of 100 deterministic random-start episodes.
     `pytest --full -m full` checks the uncut default runs (tests/test_acceptance.py)."""
-    cfg = load_task_config("race_circle", [f"runner.max_iterations={RACE_CI_ITERATIONS}"])
+    # device="cpu": the `devices.cpu` settings a user's `train.py --device cpu` run trains with.
+    cfg = load_task_config("race_circle", [f"runner.max_iterations={RACE_CI_ITERATIONS}"], device="cpu")
     trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
     trainer.learn()
     gates = [h["gates_passed_mean"] for h in trainer.history]
