@@ -1,11 +1,14 @@
-"""rsl-rl's PPO.update against LeanPPO.update, side by side on the same stored rollouts.
+"""Two PPO updates side by side on the same stored rollouts: rsl-rl's PPO.update against
+LeanPPO.update (`--compare lean`), or the task's own update with torch's per-tensor Adam (what
+rsl-rl's "adam" gets on the CPU) against torch's fused Adam kernel (`--compare fused_adam`).
 
-Builds the task's trainer with `ppo.lean_update=true`, runs warm-up iterations, then per round
-collects one rollout and times both updates of it from the same weights, optimizer state and RNG
-seed, in alternating order (each update is restored before the other runs). Prints the median
-update time of each, the ratio, and the largest weight difference between the two results.
+Builds the task's trainer, runs warm-up iterations, then per round collects one rollout and times
+both updates of it from the same weights, optimizer state and RNG seed, in alternating order (each
+update is restored before the other runs). Prints the median update time of each, the ratio, and
+the largest weight difference between the two results.
 
     python bench/update_ab.py --task race_circle --device cpu --rounds 7
+    python bench/update_ab.py --task hover --device cpu --compare fused_adam --rounds 15
 """
 
 from __future__ import annotations
@@ -30,32 +33,50 @@ def main() -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
+    p.add_argument("--compare", choices=["lean", "fused_adam"], default="lean")
     args = p.parse_args()
 
-    cfg = load_task_config(args.task, [*args.overrides, "ppo.lean_update=true"], device=args.device)
+    extra = ["ppo.lean_update=true"] if args.compare == "lean" else []
+    cfg = load_task_config(args.task, [*args.overrides, *extra], device=args.device)
     tr = Trainer(cfg, args.device, tempfile.mkdtemp(), quiet=True)
     alg = tr.alg
     sync = torch.cuda.synchronize if torch.device(tr.device).type == "cuda" else (lambda: None)
-    assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
+
+    def adam_kernel(fused: bool) -> None:
+        # Set after load_state_dict, which restores the saved flag; on the CPU both kernels keep
+        # Adam's step count on the CPU, so the loaded state fits either.
+        for group in alg.optimizer.param_groups:
+            group["fused"] = fused or None
+
+    if args.compare == "lean":
+        assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
+        names = ("rsl_rl", "lean")
+        variants = {"rsl_rl": (lambda: None, lambda: PPO.update(alg)), "lean": (lambda: None, alg.update)}
+    else:
+        assert torch.device(tr.device).type == "cpu", "--compare fused_adam: the CPU only"
+        names = ("adam", "fused")
+        variants = {"adam": (lambda: adam_kernel(False), alg.update), "fused": (lambda: adam_kernel(True), alg.update)}
     for _ in range(args.warmup):
         tr.collect()
         tr.update()
 
-    times: dict[str, list[float]] = {"rsl_rl": [], "lean": []}
+    times: dict[str, list[float]] = {n: [] for n in names}
     diffs, same_lr = [], 0
     for r in range(args.rounds):
         tr.collect()
         steps = alg.storage.step
         state = (alg.actor.state_dict(), alg.critic.state_dict(), alg.optimizer.state_dict(), alg.learning_rate)
         start = copy.deepcopy(state)
-        order = [("rsl_rl", lambda: PPO.update(alg)), ("lean", alg.update)]
+        order = list(names)
         if r % 2:
             order.reverse()
         result, lrs = {}, {}
-        for name, update in order:
+        for name in order:
+            prepare, update = variants[name]
             alg.actor.load_state_dict(start[0])
             alg.critic.load_state_dict(start[1])
             alg.optimizer.load_state_dict(start[2])
+            prepare()
             alg.learning_rate = start[3]
             alg.storage.step = steps
             torch.manual_seed(r)
@@ -66,17 +87,19 @@ def main() -> None:
             times[name].append(time.perf_counter() - t0)
             result[name] = [q.detach().clone() for q in alg.actor.parameters()]
             lrs[name] = alg.learning_rate
-        same_lr += lrs["rsl_rl"] == lrs["lean"]
-        diffs.append(max(float((a - b).abs().max()) for a, b in zip(result["rsl_rl"], result["lean"], strict=True)))
+        first, second = names
+        same_lr += lrs[first] == lrs[second]
+        diffs.append(max(float((a - b).abs().max()) for a, b in zip(result[first], result[second], strict=True)))
 
-    ref, lean = statistics.median(times["rsl_rl"]), statistics.median(times["lean"])
+    ref, new = statistics.median(times[names[0]]), statistics.median(times[names[1]])
     n = cfg.num_envs * cfg.runner.num_steps_per_env
     print(
         f"{args.task} ({tr.device}, {cfg.num_envs} envs, {cfg.ppo.num_learning_epochs} epochs x "
         f"{cfg.ppo.num_mini_batches} minibatches of {n // cfg.ppo.num_mini_batches}), medians of {args.rounds}:"
     )
-    print(f"  rsl-rl PPO.update {ref:.3f} s   LeanPPO.update {lean:.3f} s   ratio {ref / lean:.2f}x")
-    print(f"  all: rsl-rl {[round(t, 3) for t in times['rsl_rl']]}, lean {[round(t, 3) for t in times['lean']]}")
+    label = {"rsl_rl": "rsl-rl PPO.update", "lean": "LeanPPO.update", "adam": "Adam", "fused": "fused Adam"}
+    print(f"  {label[names[0]]} {ref:.3f} s   {label[names[1]]} {new:.3f} s   ratio {ref / new:.2f}x")
+    print("  all: " + ", ".join(f"{n} {[round(t, 3) for t in times[n]]}" for n in names))
     # The two agree to 1e-5 on small rollouts (tests/test_lean_ppo.py). On full-size ones rounding
     # differences grow through Adam's per-weight normalisation (race_circle with ppo.schedule=fixed:
     # up to 1.5e-2 after one update); the adaptive schedule adds threshold flips of the KL, always
