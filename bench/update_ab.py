@@ -50,12 +50,12 @@ def main() -> None:
 
     if args.compare == "lean":
         assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
-        names = ("rsl_rl", "lean")
         variants = {"rsl_rl": (lambda: None, lambda: PPO.update(alg)), "lean": (lambda: None, alg.update)}
     else:
         assert torch.device(tr.device).type == "cpu", "--compare fused_adam: the CPU only"
-        names = ("adam", "fused")
         variants = {"adam": (lambda: adam_kernel(False), alg.update), "fused": (lambda: adam_kernel(True), alg.update)}
+    names = tuple(variants)  # (reference, candidate), in the order printed
+    first, second = names
     for _ in range(args.warmup):
         tr.collect()
         tr.update()
@@ -87,18 +87,17 @@ def main() -> None:
             times[name].append(time.perf_counter() - t0)
             result[name] = [q.detach().clone() for q in alg.actor.parameters()]
             lrs[name] = alg.learning_rate
-        first, second = names
         same_lr += lrs[first] == lrs[second]
         diffs.append(max(float((a - b).abs().max()) for a, b in zip(result[first], result[second], strict=True)))
 
-    ref, new = statistics.median(times[names[0]]), statistics.median(times[names[1]])
+    ref, new = statistics.median(times[first]), statistics.median(times[second])
     n = cfg.num_envs * cfg.runner.num_steps_per_env
     print(
         f"{args.task} ({tr.device}, {cfg.num_envs} envs, {cfg.ppo.num_learning_epochs} epochs x "
         f"{cfg.ppo.num_mini_batches} minibatches of {n // cfg.ppo.num_mini_batches}), medians of {args.rounds}:"
     )
     label = {"rsl_rl": "rsl-rl PPO.update", "lean": "LeanPPO.update", "adam": "Adam", "fused": "fused Adam"}
-    print(f"  {label[names[0]]} {ref:.3f} s   {label[names[1]]} {new:.3f} s   ratio {ref / new:.2f}x")
+    print(f"  {label[first]} {ref:.3f} s   {label[second]} {new:.3f} s   ratio {ref / new:.2f}x")
     print("  all: " + ", ".join(f"{n} {[round(t, 3) for t in times[n]]}" for n in names))
     # The two agree to 1e-5 on small rollouts (tests/test_lean_ppo.py). On full-size ones rounding
     # differences grow through Adam's per-weight normalisation (race_circle with ppo.schedule=fixed:
