@@ -15,7 +15,7 @@ import pytest
 import torch
 import warp as wp
 
-from warpquad.camera import CameraBuffers, CameraConfig, CameraInputs, camera_params, render
+from warpquad.camera import CameraBuffers, CameraConfig, CameraInputs, GateLines, camera_params, render
 from warpquad.gates import track_table
 from warpquad.tracks import Gate, Track
 
@@ -47,9 +47,10 @@ def kernel_image(cfg: CameraConfig, gates: list[Gate], border: float, pos, quat,
     n_gates = len(gates)
     cb = CameraBuffers()
     cb.camera_tilt = wp.zeros(1, dtype=float)
-    cb.gate_rot = wp.zeros((1, n_gates), dtype=wp.mat33)
+    cb.gate_rays = wp.zeros((1, n_gates), dtype=wp.mat33)
     cb.gate_origin = wp.zeros((1, n_gates), dtype=wp.vec3)
     cb.gate_box = wp.zeros((1, n_gates), dtype=wp.vec4i)
+    cb.gate_lines = wp.zeros((1, n_gates), dtype=GateLines)
     cb.image = wp.zeros((1, cfg.frames, cfg.height, cfg.width), dtype=float)
     cb.depth = wp.zeros((1, cfg.height, cfg.width), dtype=float)
     cb.frame_slot = wp.zeros(1, dtype=int)

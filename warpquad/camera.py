@@ -130,6 +130,14 @@ def camera_params(
     )
 
 
+NUM_LINES = 10
+"""Half-planes per gate over the pixels (`region_lines`): rays toward its plane, hits beyond `near`,
+the four sides of its frame's outer rectangle grown by the edge band, and the four sides of its
+opening shrunk by it."""
+GateLines = wp.types.matrix(shape=(NUM_LINES, 4), dtype=float)
+"""A gate's half-planes, one per row (see `row_line`)."""
+
+
 @wp.struct
 class CameraInputs:
     """What the camera reads of the env (one shard's views)."""
@@ -146,12 +154,16 @@ class CameraBuffers:
     """Per-env camera state (one shard's views)."""
 
     camera_tilt: wp.array(dtype=float)  # the env's up-tilt this episode (rad)
-    gate_rot: wp.array2d(dtype=wp.mat33)  # envs x max gates: camera frame -> gate frame
+    gate_rays: wp.array2d(dtype=wp.mat33)  # envs x max gates: pixel rays in the gate frame (see `ray_columns`)
     gate_origin: wp.array2d(dtype=wp.vec3)  # the camera's position in each gate's frame (m)
     gate_box: wp.array2d(dtype=wp.vec4i)  # pixel box a gate can cover: row0, row1, col0, col1 (empty: row0 > row1)
+    gate_lines: wp.array2d(dtype=GateLines)  # envs x max gates: the half-planes of `region_lines`
     image: wp.array4d(dtype=float)  # envs x frames x height x width: a ring of frames (see `frame_slot`)
     frame_slot: wp.array(dtype=int)  # [slot]: where this step's frame goes (the host advances it; not per env)
-    depth: wp.array3d(dtype=float)  # envs x height x width: depth of the newest frame's nearest hit (m; 1e9: none)
+    # Scratch, the nearest hit per pixel of the frame being drawn (m; 1e9: none): envs x height x width
+    # on a GPU; on the CPU, where one thread draws a shard's envs one after another, 1 x height x width
+    # per shard, which stays in cache.
+    depth: wp.array3d(dtype=float)
 
 
 @wp.func
@@ -214,6 +226,50 @@ def gate_pixel_box(p: CameraParams, centre: wp.vec3, cam_to_gate: wp.mat33, oute
     )
 
 
+@wp.func
+def row_line(a: wp.vec3) -> wp.vec4:
+    """The half-plane a[0] + a[1] c + a[2] r >= 0 over pixel (column c, row r), stored as
+    (a[0], a[2], a[1], 1 / a[1]) so that a row's bound on c costs no division."""
+    return wp.vec4(a[0], a[2], a[1], wp.where(a[1] != 0.0, 1.0 / a[1], 0.0))
+
+
+@wp.func
+def region_lines(
+    o: wp.vec3,
+    rays: wp.mat33,
+    near: float,
+    outer: wp.vec2,
+    opening: wp.vec2,
+    band: float,
+    worldid: int,
+    gate: int,
+    lines: wp.array2d(dtype=GateLines),
+):
+    """The gate's NUM_LINES half-planes into lines[worldid, gate], by row: 0-1, the rays that reach its
+    plane beyond `near`; 2-5, hits (y, z) with |y| <= outer[0] + band t and |z| <= outer[1] + band t
+    (t: the hit's depth); 6-9, |y| <= opening[0] - band t and |z| <= opening[1] - band t.
+    With the ray's gate-frame components D, Y, Z linear in (c, r) (the rows of `rays`) and sg the
+    sign a ray needs to reach the plane (sg D > 0), the hit is y = (o.y D - o.x Y) / D at
+    t = |o.x| / (sg D), so |y| <= h + band t reads |o.y D - o.x Y| <= h sg D + band |o.x|: linear
+    in (c, r), as the others are."""
+    dd = wp.vec3(rays[0, 0], rays[0, 1], rays[0, 2])
+    toward = wp.where(o[0] < 0.0, 1.0, -1.0) * dd
+    ny = o[1] * dd - o[0] * wp.vec3(rays[1, 0], rays[1, 1], rays[1, 2])
+    nz = o[2] * dd - o[0] * wp.vec3(rays[2, 0], rays[2, 1], rays[2, 2])
+    widen = wp.vec3(band * wp.abs(o[0]), 0.0, 0.0)
+    m = GateLines()
+    m[0] = row_line(toward)
+    m[1] = row_line(wp.vec3(wp.abs(o[0]), 0.0, 0.0) - near * toward)  # t > near
+    for k in range(2):
+        h = wp.where(k == 0, outer, opening)
+        w = wp.where(k == 0, widen, -widen)
+        m[2 + 4 * k] = row_line(h[0] * toward - ny + w)
+        m[3 + 4 * k] = row_line(h[0] * toward + ny + w)
+        m[4 + 4 * k] = row_line(h[1] * toward - nz + w)
+        m[5 + 4 * k] = row_line(h[1] * toward + nz + w)
+    lines[worldid, gate] = m
+
+
 @wp.kernel
 def camera_gates(
     # Model:
@@ -221,12 +277,14 @@ def camera_gates(
     gates: TrackTable,
     # Data in:
     env_in: CameraInputs,
-    # Camera buffers (out: tilt at a new episode, gate_rot, gate_origin, gate_box):
+    # Camera buffers (out: tilt at a new episode, gate_rays, gate_origin, gate_box, gate_lines):
     cb: CameraBuffers,
 ):
-    """Per env and gate: the gate's pose in the camera frame and the pixel box it can cover (and at
-    an episode's first step, its camera tilt: nominal, or drawn from a stream of the env's RNG
-    state that leaves the state itself alone)."""
+    """Per env and gate: the gate's pose in the camera frame, the pixel box it can cover, and two
+    regions of it as half-planes over the pixels (and at an episode's first step, its camera tilt:
+    nominal, or drawn from a stream of the env's RNG state that leaves the state itself alone):
+    - the pixels that can see its frame or an edge band: its outer rectangle grown by the band;
+    - those that see through its opening clear of the band: the opening shrunk by the band."""
     worldid, gate = wp.tid()
     track = env_in.track[worldid]
     if gate >= gates.num_gates[track]:
@@ -243,11 +301,24 @@ def camera_gates(
     centre = gate_position(gates, env_in.gate_offset, worldid, track, gate)
     world_to_gate = gates.world_to_gate[track, gate]
     cam_to_gate = world_to_gate @ cam_to_world
-    cb.gate_rot[worldid, gate] = cam_to_gate
-    cb.gate_origin[worldid, gate] = world_to_gate @ (cam_pos - centre)
-    outer = gates.half_size[track, gate] + wp.vec2(gates.border, gates.border)
-    centre_cam = wp.transpose(cam_to_world) @ (centre - cam_pos)
-    cb.gate_box[worldid, gate] = gate_pixel_box(p, centre_cam, cam_to_gate, outer)
+    o = world_to_gate @ (cam_pos - centre)
+    # The ray of pixel (r, c), camera frame (1, -(c + 0.5 - w/2) / f, -(r + 0.5 - h/2) / f), in the
+    # gate frame: column 0 + c column 1 + r column 2.
+    inv_f = 1.0 / p.focal_px
+    rays = wp.matrix_from_cols(
+        cam_to_gate @ wp.vec3(1.0, (0.5 * float(p.width) - 0.5) * inv_f, (0.5 * float(p.height) - 0.5) * inv_f),
+        cam_to_gate @ wp.vec3(0.0, -inv_f, 0.0),
+        cam_to_gate @ wp.vec3(0.0, 0.0, -inv_f),
+    )
+    cb.gate_rays[worldid, gate] = rays
+    cb.gate_origin[worldid, gate] = o
+    half = gates.half_size[track, gate]
+    outer = half + wp.vec2(gates.border, gates.border)
+    box = gate_pixel_box(p, wp.transpose(cam_to_world) @ (centre - cam_pos), cam_to_gate, outer)
+    cb.gate_box[worldid, gate] = box
+    # An edge band is edge_px pixels wide at its hit's depth t: band t metres on the gate.
+    band = wp.where(p.edges, p.edge_px * inv_f, 0.0)
+    region_lines(o, rays, p.near, outer, half, band, worldid, gate, cb.gate_lines)
 
 
 @wp.func
@@ -273,42 +344,49 @@ def ray_value(
     return wp.where(on_frame, wp.vec2(t, 0.0), wp.vec2(-1.0, 0.0))
 
 
-@wp.func
-def keep_side(a: float, b: float, span: wp.vec2) -> wp.vec2:
-    """`span` (an interval of c) cut to where a + b c >= 0."""
-    lo = span[0]
-    hi = span[1]
-    if b > 0.0:
-        lo = wp.max(lo, -a / b)
-    elif b < 0.0:
-        hi = wp.min(hi, -a / b)
-    elif a < 0.0:
-        hi = lo - 1.0
-    return wp.vec2(lo, hi)
+SPAN_MARGIN = wp.constant(0.05)
+"""Columns of margin on either side of a span's bounds, for their rounding (a pixel's centre sits on
+an integer column)."""
+CULL_MIN_COLUMNS = wp.constant(3)
+"""Rows of fewer columns of a gate are tested whole: cutting them costs more than it saves."""
 
 
 @wp.func
-def rect_span(
-    o: wp.vec3, ray0: wp.vec3, step: wp.vec3, half: wp.vec2, near: float, lo: float, hi: float, unknown: wp.vec2
-) -> wp.vec2:
-    """The columns c in [lo, hi] whose ray ray0 + c step (gate frame, from o) meets the gate plane
-    beyond `near` within |y| <= half[0], |z| <= half[1] (empty: [0] > [1]). With D(c) the ray's x,
-    the hit's y is (o.y D - o.x ray.y) / D, so each bound is linear in c once D's sign is known;
-    where D changes sign in [lo, hi] (the rays turn parallel to the plane), `unknown`."""
-    d_lo = ray0[0] + lo * step[0]
-    d_hi = ray0[0] + hi * step[0]
-    if d_lo * d_hi <= 0.0:
-        return unknown
-    sg = wp.where(d_lo > 0.0, 1.0, -1.0)
-    # Beyond the near plane: t = -o.x / D > near, i.e. -o.x sg - near sg D >= 0.
-    span = keep_side(-o[0] * sg - near * sg * ray0[0], -near * sg * step[0], wp.vec2(lo, hi))
-    for axis in range(2):
-        a0 = o[axis + 1] * ray0[0] - o[0] * ray0[axis + 1]
-        a1 = o[axis + 1] * step[0] - o[0] * step[axis + 1]
-        h = half[axis]
-        span = keep_side(h * sg * ray0[0] - a0, h * sg * step[0] - a1, span)  # y D sg <= h |D|
-        span = keep_side(h * sg * ray0[0] + a0, h * sg * step[0] + a1, span)  # y D sg >= -h |D|
-    return span
+def cut(line: wp.vec4, row: float, span: wp.vec2) -> wp.vec2:
+    """`span` (columns of this row) cut to the half-plane `line` (see `row_line`); empty: [0] > [1].
+    Selects, not branches: which bound a line sets changes from line to line (12% of the render)."""
+    a = line[0] + line[1] * row
+    x = -a * line[3]
+    lo = wp.where(line[2] > 0.0, wp.max(span[0], x), span[0])
+    hi = wp.where(line[2] < 0.0, wp.min(span[1], x), span[1])
+    return wp.vec2(lo, wp.where(line[2] == 0.0 and a < 0.0, lo - 1.0, hi))
+
+
+@wp.func
+def row_columns(lines: GateLines, box: wp.vec4i, row: int) -> wp.vec4i:
+    """The columns c0..c1 of a gate's box on this row whose rays can meet its frame or an edge band,
+    and those of them, k0..k1, that see through its opening clear of the band (none: k0 > c1).
+    Rows of a few columns are tested whole: cutting them costs more than it saves."""
+    fr = float(row)
+    c0 = box[2]
+    c1 = box[3]
+    if c1 - c0 < CULL_MIN_COLUMNS:
+        return wp.vec4i(c0, c1, c1 + 1, c1)
+    span = wp.vec2(float(c0), float(c1))
+    for k in range(6):  # toward the plane, beyond `near`, the outer rectangle's sides
+        span = cut(lines[k], fr, span)
+    c0 = wp.max(c0, int(wp.ceil(span[0] - SPAN_MARGIN)))
+    c1 = wp.min(c1, int(wp.floor(span[1] + SPAN_MARGIN)))
+    if c1 - c0 < CULL_MIN_COLUMNS:
+        return wp.vec4i(c0, c1, c1 + 1, c1)
+    inner = wp.vec2(float(c0), float(c1))
+    for k in range(6, NUM_LINES):  # the opening's sides
+        inner = cut(lines[k], fr, inner)
+    k0 = int(wp.ceil(inner[0] + SPAN_MARGIN))
+    k1 = int(wp.floor(inner[1] - SPAN_MARGIN))
+    if k0 > k1:
+        return wp.vec4i(c0, c1, c1 + 1, c1)
+    return wp.vec4i(c0, c1, k0, k1)
 
 
 @wp.kernel
@@ -318,75 +396,81 @@ def camera_render(
     gates: TrackTable,
     # Data in:
     env_in: CameraInputs,
-    # Camera buffers (in: gate_rot, gate_origin, gate_box; out: image, depth):
+    # Camera buffers (in: gate_rays, gate_origin, gate_box, gate_lines; out: image, depth):
     cb: CameraBuffers,
 ):
     """Per env and block of image rows: this step's frame, into history slot `frame_slot`, drawn
-    gate by gate over the columns of the gate's box, the nearest hit kept in `depth`. A thread
-    draws `rows_per_thread` rows: one on a GPU, the whole image on the CPU, where starting a
-    thread costs more than drawing a row."""
+    gate by gate over the rows of its box, the nearest hit kept in `depth`. On each row the ray
+    test runs only on the columns of the gate's frame region less those of its opening
+    (`region_lines`). A thread draws `rows_per_thread` rows: one on a GPU, the whole image on the
+    CPU, where starting a thread costs more than drawing a row."""
     worldid, block = wp.tid()
     track = env_in.track[worldid]
     w = p.width
     f = cb.frame_slot[0]
-    for row in range(block * p.rows_per_thread, wp.min((block + 1) * p.rows_per_thread, p.height)):
-        for col in range(w):
+    first = block * p.rows_per_thread
+    last = wp.min(first + p.rows_per_thread, p.height) - 1
+    d = wp.where(cb.depth.shape[0] == 1, 0, worldid)  # the depth scratch's image
+    # The loops are `while` loops: on the CPU, Warp's iterator of a `range` with bounds known only
+    # at run time costs about three times a pixel's clearing (BENCHMARKS.md, issue 24).
+    row = first
+    while row <= last:
+        col = int(0)  # noqa: UP018
+        while col < w:
             cb.image[worldid, f, row, col] = 0.0
-            cb.depth[worldid, row, col] = 1.0e9
-        dz = -(float(row) + 0.5 - 0.5 * float(p.height)) / p.focal_px
-        for g in range(gates.num_gates[track]):
-            box = cb.gate_box[worldid, g]
-            if row < box[0] or row > box[1]:
-                continue
-            m = cb.gate_rot[worldid, g]
-            o = cb.gate_origin[worldid, g]
-            half = gates.half_size[track, g]
-            # The ray of column c in the gate frame: m @ (1, -(c + 0.5 - w/2) / f, dz) = ray0 + c step.
-            step = m @ wp.vec3(0.0, -1.0 / p.focal_px, 0.0)
-            ray0 = m @ wp.vec3(1.0, -(0.5 - 0.5 * float(w)) / p.focal_px, dz)
-            c0 = box[2]
-            c1 = box[3]
-            # Only the columns whose ray meets the frame (or an edge band) need the test: the span of
-            # the outer rectangle, minus the span that sees through the opening (k0..k1).
-            grow = gates.border
-            shrink = float(0.0)  # noqa: UP018
-            if p.edges:  # the band is edge_px pixels at the hit's depth, which is monotone along a row
-                t_max = wp.max(
-                    wp.max(-o[0] / (ray0[0] + float(c0) * step[0]), -o[0] / (ray0[0] + float(c1) * step[0])), 0.0
-                )
-                shrink = p.edge_px * t_max / p.focal_px
-                grow = wp.max(grow, shrink)
-            whole = wp.vec2(float(c0), float(c1))  # test every column of the box
-            outer = rect_span(o, ray0, step, half + wp.vec2(grow, grow), p.near, float(c0), float(c1), whole)
-            c0 = wp.max(c0, int(wp.floor(outer[0])) - 1)
-            c1 = wp.min(c1, int(wp.ceil(outer[1])) + 1)
-            k0 = c1 + 1
-            k1 = c1
-            if half[0] > shrink and half[1] > shrink:
-                opening = half - wp.vec2(shrink, shrink)
-                inner = rect_span(o, ray0, step, opening, p.near, float(c0), float(c1), wp.vec2(1.0, 0.0))  # none
-                k0 = int(wp.ceil(inner[0])) + 1
-                k1 = int(wp.floor(inner[1])) - 1
-            for col in range(c0, c1 + 1):
-                if col >= k0 and col <= k1:
-                    continue
-                hit = ray_value(p.near, p.edges, p.edge_px, p.focal_px, half, gates.border, o, ray0 + float(col) * step)
-                if hit[0] > 0.0 and hit[0] < cb.depth[worldid, row, col]:
-                    cb.depth[worldid, row, col] = hit[0]
-                    cb.image[worldid, f, row, col] = hit[1]
-        if p.pixel_noise > 0.0 or p.dropout > 0.0:
-            for col in range(w):
+            cb.depth[d, row, col] = 1.0e9
+            col += 1
+        row += 1
+    g = int(0)  # noqa: UP018 (a variable the loop mutates)
+    while g < gates.num_gates[track]:
+        box = cb.gate_box[worldid, g]
+        rays = cb.gate_rays[worldid, g]
+        o = cb.gate_origin[worldid, g]
+        half = gates.half_size[track, g]
+        step = wp.vec3(rays[0, 1], rays[1, 1], rays[2, 1])  # per column
+        down = wp.vec3(rays[0, 2], rays[1, 2], rays[2, 2])  # per row
+        lines = cb.gate_lines[worldid, g]
+        row = wp.max(box[0], first)
+        while row <= wp.min(box[1], last):
+            cols = row_columns(lines, box, row)
+            ray0 = wp.vec3(rays[0, 0], rays[1, 0], rays[2, 0]) + float(row) * down
+            col = cols[0]
+            while col <= cols[1]:
+                if col == cols[2]:  # jump over the opening
+                    col = cols[3] + 1
+                if col <= cols[1]:
+                    hit = ray_value(
+                        p.near, p.edges, p.edge_px, p.focal_px, half, gates.border, o, ray0 + float(col) * step
+                    )
+                    if hit[0] > 0.0 and hit[0] < cb.depth[d, row, col]:
+                        cb.depth[d, row, col] = hit[0]
+                        cb.image[worldid, f, row, col] = hit[1]
+                col += 1
+            row += 1
+        g += 1
+    if p.pixel_noise > 0.0 or p.dropout > 0.0:
+        row = first
+        while row <= last:
+            col = int(0)  # noqa: UP018
+            while col < w:
                 # A per-pixel stream from the env's state of this step (the step kernel advances it).
                 rng = wp.rand_init(int(env_in.rng[worldid]), row * w + col)
                 value = cb.image[worldid, f, row, col]
                 if value > 0.0 and wp.randf(rng) < p.dropout:
                     value = 0.0
                 cb.image[worldid, f, row, col] = value + p.pixel_noise * wp.randn(rng)
-        if env_in.episode_length[worldid] == 0:  # a new episode: its first frame fills the history
-            for k in range(p.frames):
-                if k != f:
-                    for col in range(w):
+                col += 1
+            row += 1
+    if env_in.episode_length[worldid] == 0:  # a new episode: its first frame fills the history
+        for k in range(p.frames):
+            if k != f:
+                row = first
+                while row <= last:
+                    col = int(0)  # noqa: UP018
+                    while col < w:
                         cb.image[worldid, k, row, col] = cb.image[worldid, f, row, col]
+                        col += 1
+                    row += 1
 
 
 def render(p: CameraParams, gates: TrackTable, env: CameraInputs, cb: CameraBuffers, max_gates: int) -> None:
