@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -218,12 +219,15 @@ def gate_pixel_box(p: CameraParams, centre: wp.vec3, cam_to_gate: wp.mat33, oute
     if front == 0:
         return wp.vec4i(1, 0, 1, 0)
     pad = 1.0 + p.edge_px  # pixel centres, edge bands beyond the opening
-    return wp.vec4i(
+    box = wp.vec4i(
         wp.max(int(wp.floor(wp.max(lo[0] - pad, -1.0))), 0),
         wp.min(int(wp.ceil(wp.min(hi[0] + pad, float(p.height)))), p.height - 1),
         wp.max(int(wp.floor(wp.max(lo[1] - pad, -1.0))), 0),
         wp.min(int(wp.ceil(wp.min(hi[1] + pad, float(p.width)))), p.width - 1),
     )
+    if box[0] > box[1] or box[2] > box[3]:  # beside the image
+        return wp.vec4i(1, 0, 1, 0)
+    return box
 
 
 @wp.func
@@ -270,37 +274,31 @@ def region_lines(
     lines[worldid, gate] = m
 
 
-@wp.kernel
-def camera_gates(
-    # Model:
+@wp.func
+def gate_view(
     p: CameraParams,
     gates: TrackTable,
-    # Data in:
     env_in: CameraInputs,
-    # Camera buffers (out: tilt at a new episode, gate_rays, gate_origin, gate_box, gate_lines):
     cb: CameraBuffers,
+    worldid: int,
+    track: int,
+    gate: int,
+    cam_pos: wp.vec3,
+    cam_to_world: wp.mat33,
 ):
-    """Per env and gate: the gate's pose in the camera frame, the pixel box it can cover, and two
-    regions of it as half-planes over the pixels (and at an episode's first step, its camera tilt:
-    nominal, or drawn from a stream of the env's RNG state that leaves the state itself alone):
+    """One gate's pose in the camera frame, the pixel box it can cover, and two regions of it as
+    half-planes over the pixels:
     - the pixels that can see its frame or an edge band: its outer rectangle grown by the band;
     - those that see through its opening clear of the band: the opening shrunk by the band."""
-    worldid, gate = wp.tid()
-    track = env_in.track[worldid]
-    if gate >= gates.num_gates[track]:
-        return
-    tilt = cb.camera_tilt[worldid]
-    if env_in.episode_length[worldid] == 0:  # a new episode: its camera tilt (every gate's thread alike)
-        tilt = p.tilt_rad
-        if p.tilt_noise_rad > 0.0:
-            rng = wp.rand_init(int(env_in.rng[worldid]), p.width * p.height)  # past the pixels' streams
-            tilt = tilt + p.tilt_noise_rad * (2.0 * wp.randf(rng) - 1.0)
-        if gate == 0:
-            cb.camera_tilt[worldid] = tilt
-    cam_pos, cam_to_world = camera_pose(worldid, p, tilt, env_in.qpos)
     centre = gate_position(gates, env_in.gate_offset, worldid, track, gate)
     world_to_gate = gates.world_to_gate[track, gate]
     cam_to_gate = world_to_gate @ cam_to_world
+    half = gates.half_size[track, gate]
+    outer = half + wp.vec2(gates.border, gates.border)
+    box = gate_pixel_box(p, wp.transpose(cam_to_world) @ (centre - cam_pos), cam_to_gate, outer)
+    cb.gate_box[worldid, gate] = box
+    if box[0] > box[1]:  # out of view: the render reads nothing else of this gate
+        return
     o = world_to_gate @ (cam_pos - centre)
     # The ray of pixel (r, c), camera frame (1, -(c + 0.5 - w/2) / f, -(r + 0.5 - h/2) / f), in the
     # gate frame: column 0 + c column 1 + r column 2.
@@ -312,21 +310,51 @@ def camera_gates(
     )
     cb.gate_rays[worldid, gate] = rays
     cb.gate_origin[worldid, gate] = o
-    half = gates.half_size[track, gate]
-    outer = half + wp.vec2(gates.border, gates.border)
-    box = gate_pixel_box(p, wp.transpose(cam_to_world) @ (centre - cam_pos), cam_to_gate, outer)
-    cb.gate_box[worldid, gate] = box
     # An edge band is edge_px pixels wide at its hit's depth t: band t metres on the gate.
     band = wp.where(p.edges, p.edge_px * inv_f, 0.0)
     region_lines(o, rays, p.near, outer, half, band, worldid, gate, cb.gate_lines)
 
 
+@wp.kernel
+def camera_gates(
+    # Model:
+    p: CameraParams,
+    gates: TrackTable,
+    gates_per_thread: int,
+    # Data in:
+    env_in: CameraInputs,
+    # Camera buffers (out: tilt at a new episode, gate_rays, gate_origin, gate_box, gate_lines):
+    cb: CameraBuffers,
+):
+    """Per env and block of gates: the camera pose (at an episode's first step, its camera tilt:
+    nominal, or drawn from a stream of the env's RNG state that leaves the state itself alone),
+    then `gate_view` of each gate. A thread takes one gate on a GPU and all of an env's on the
+    CPU, which then computes the camera pose once."""
+    worldid, block = wp.tid()
+    track = env_in.track[worldid]
+    gate = block * gates_per_thread
+    end = wp.min(gate + gates_per_thread, gates.num_gates[track])
+    if gate >= end:
+        return
+    tilt = cb.camera_tilt[worldid]
+    if env_in.episode_length[worldid] == 0:  # a new episode: its camera tilt (every thread of the env alike)
+        tilt = p.tilt_rad
+        if p.tilt_noise_rad > 0.0:
+            rng = wp.rand_init(int(env_in.rng[worldid]), p.width * p.height)  # past the pixels' streams
+            tilt = tilt + p.tilt_noise_rad * (2.0 * wp.randf(rng) - 1.0)
+        if block == 0:
+            cb.camera_tilt[worldid] = tilt
+    cam_pos, cam_to_world = camera_pose(worldid, p, tilt, env_in.qpos)
+    while gate < end:
+        gate_view(p, gates, env_in, cb, worldid, track, gate, cam_pos, cam_to_world)
+        gate += 1
+
+
 @wp.func
-def ray_value(
-    near: float, edges: bool, edge_px: float, focal_px: float, half: wp.vec2, border: float, o: wp.vec3, d: wp.vec3
-) -> wp.vec2:
+def ray_value(near: float, edges: bool, band: float, half: wp.vec2, border: float, o: wp.vec3, d: wp.vec3) -> wp.vec2:
     """(depth, value) where the ray o + t d (gate frame) meets the gate: value 1 on a drawn pixel,
-    0 on the rest of the frame (it occludes in 'edges' mode); depth < 0 where it misses."""
+    0 on the rest of the frame (it occludes in 'edges' mode); depth < 0 where it misses. An edge
+    band is `band` t metres wide on the gate: edge_px pixels at depth t."""
     if d[0] == 0.0:
         return wp.vec2(-1.0, 0.0)
     t = -o[0] / d[0]
@@ -337,8 +365,7 @@ def ray_value(
     on_frame = ay <= half[0] + border and az <= half[1] + border and (ay > half[0] or az > half[1])
     if not edges:
         return wp.where(on_frame, wp.vec2(t, 1.0), wp.vec2(-1.0, 0.0))
-    band = edge_px * t / focal_px  # edge_px pixels at depth t, in metres on the gate
-    on_edge = wp.abs(wp.max(ay - half[0], az - half[1])) <= band
+    on_edge = wp.abs(wp.max(ay - half[0], az - half[1])) <= band * t
     if on_edge:
         return wp.vec2(t, 1.0)
     return wp.where(on_frame, wp.vec2(t, 0.0), wp.vec2(-1.0, 0.0))
@@ -411,6 +438,7 @@ def camera_render(
     first = block * p.rows_per_thread
     last = wp.min(first + p.rows_per_thread, p.height) - 1
     d = wp.where(cb.depth.shape[0] == 1, 0, worldid)  # the depth scratch's image
+    band = p.edge_px / p.focal_px
     # The loops are `while` loops: on the CPU, Warp's iterator of a `range` with bounds known only
     # at run time costs about three times a pixel's clearing (BENCHMARKS.md, issue 24).
     row = first
@@ -439,9 +467,7 @@ def camera_render(
                 if col == cols[2]:  # jump over the opening
                     col = cols[3] + 1
                 if col <= cols[1]:
-                    hit = ray_value(
-                        p.near, p.edges, p.edge_px, p.focal_px, half, gates.border, o, ray0 + float(col) * step
-                    )
+                    hit = ray_value(p.near, p.edges, band, half, gates.border, o, ray0 + float(col) * step)
                     if hit[0] > 0.0 and hit[0] < cb.depth[d, row, col]:
                         cb.depth[d, row, col] = hit[0]
                         cb.image[worldid, f, row, col] = hit[1]
@@ -476,7 +502,8 @@ def camera_render(
 def render(p: CameraParams, gates: TrackTable, env: CameraInputs, cb: CameraBuffers, max_gates: int) -> None:
     """Draw this step's frame of every env (of one shard's views) into `cb.image`."""
     n = env.qpos.shape[0]
-    wp.launch(camera_gates, (n, max_gates), inputs=[p, gates, env], outputs=[cb])
+    per = 1 if p.rows_per_thread == 1 else max_gates  # a thread per gate on a GPU, per env on the CPU
+    wp.launch(camera_gates, (n, (max_gates + per - 1) // per), inputs=[p, gates, per, env], outputs=[cb])
     blocks = (p.height + p.rows_per_thread - 1) // p.rows_per_thread
     wp.launch(camera_render, (n, blocks), inputs=[p, gates, env], outputs=[cb])
 
@@ -510,10 +537,22 @@ class FrameHistory:
         """The ring's slots, newest frame first."""
         return self._order[self.count % self.frames]
 
-    def ordered(self, image: torch.Tensor) -> torch.Tensor:
-        """The ring (envs x frames x H x W), newest frame first, in a buffer of its own."""
+    def ordered(
+        self, image: torch.Tensor, each: Callable[[Callable[[int, int], None]], None] | None = None
+    ) -> torch.Tensor:
+        """The ring (envs x frames x H x W), newest frame first, in a buffer of its own; `each(fn)`
+        runs fn(lo, hi) over blocks of envs in parallel threads (the copy is bound by memory, which
+        one thread does not saturate)."""
         out = self._free_buffer(image)
-        torch.index_select(image, 1, self.order, out=out)
+        order = self.order
+
+        def copy(lo: int, hi: int) -> None:
+            torch.index_select(image[lo:hi], 1, order, out=out[lo:hi])
+
+        if each is None:
+            copy(0, image.shape[0])
+        else:
+            each(copy)
         return out
 
     def _free_buffer(self, like: torch.Tensor) -> torch.Tensor:

@@ -197,19 +197,21 @@ class Simulator:
             replay.keep_alive = (fn, epilogue)  # type: ignore[attr-defined]
             return replay
 
-        pool = self._pool
-
         def replay_shards() -> None:
-            futures = [pool.submit(wp.capture_launch, g) for g in graphs[1:]]
-            wp.capture_launch(graphs[0])
-            for f in futures:
-                f.result()
+            self.each_shard(lambda s: wp.capture_launch(graphs[s.index]))
             if epilogue:
                 with wp.ScopedDevice(self.wp_device):
                     epilogue()
 
         replay_shards.keep_alive = (fn, epilogue)  # type: ignore[attr-defined]
         return replay_shards
+
+    def each_shard(self, fn: Callable[[Shard], None]) -> None:
+        """Run `fn(shard)` for every shard, shard 0 on this thread and the others on the pool's."""
+        futures = [self._pool.submit(fn, s) for s in self.shards[1:]] if self._pool else []
+        fn(self.shards[0])
+        for f in futures:
+            f.result()
 
     def synchronize(self) -> None:
         wp.synchronize_device(self.wp_device)

@@ -210,7 +210,7 @@ class RaceEnv(QuadEnv):
         if not self.cfg.camera.enabled:
             return super()._observations()
         obs = self.view.obs
-        camera = self.frame_history.ordered(self.view.image)
+        camera = self.frame_history.ordered(self.view.image, lambda fn: self.sim.each_shard(lambda s: fn(s.lo, s.hi)))
         groups = {"policy": obs[:, self._actor_columns], "camera": camera, "critic": obs.clone()}
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
