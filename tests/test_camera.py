@@ -40,28 +40,33 @@ def matrix_quat(m: np.ndarray) -> np.ndarray:
     return np.array([w, (m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w)])
 
 
-def kernel_image(cfg: CameraConfig, gates: list[Gate], border: float, pos, quat, **kwargs) -> np.ndarray:
-    """The newest frame the kernels draw for one env at (pos, quat)."""
+def kernel_images(cfg: CameraConfig, gates: list[Gate], border: float, qpos: np.ndarray, **kwargs) -> np.ndarray:
+    """The newest frame the kernels draw for each env at its pose qpos[i] (x, y, z, w, x, y, z)."""
     gates = gates if len(gates) >= 2 else [*gates, FAR_AWAY]
     table = track_table(Track(gates=gates), border, 0.0)
-    n_gates = len(gates)
+    n, n_gates = len(qpos), len(gates)
     cb = CameraBuffers()
-    cb.camera_tilt = wp.zeros(1, dtype=float)
-    cb.gate_rays = wp.zeros((1, n_gates), dtype=wp.mat33)
-    cb.gate_origin = wp.zeros((1, n_gates), dtype=wp.vec3)
-    cb.gate_box = wp.zeros((1, n_gates), dtype=wp.vec4i)
-    cb.gate_lines = wp.zeros((1, n_gates), dtype=GateLines)
-    cb.image = wp.zeros((1, cfg.frames, cfg.height, cfg.width), dtype=float)
-    cb.depth = wp.zeros((1, cfg.height, cfg.width), dtype=float)
+    cb.camera_tilt = wp.zeros(n, dtype=float)
+    cb.gate_rays = wp.zeros((n, n_gates), dtype=wp.mat33)
+    cb.gate_origin = wp.zeros((n, n_gates), dtype=wp.vec3)
+    cb.gate_box = wp.zeros((n, n_gates), dtype=wp.vec4i)
+    cb.gate_lines = wp.zeros((n, n_gates), dtype=GateLines)
+    cb.image = wp.zeros((n, cfg.frames, cfg.height, cfg.width), dtype=float)
+    cb.depth = wp.zeros((n, cfg.height, cfg.width), dtype=float)
     cb.frame_slot = wp.zeros(1, dtype=int)
     env = CameraInputs()
-    env.qpos = wp.array(np.array([[*pos, *quat]], dtype=np.float32), dtype=float)
-    env.track = wp.zeros(1, dtype=int)
-    env.gate_offset = wp.zeros((1, n_gates), dtype=wp.vec3)
-    env.episode_length = wp.zeros(1, dtype=int)
-    env.rng = wp.array([12345], dtype=wp.uint32)
+    env.qpos = wp.array(np.asarray(qpos, dtype=np.float32), dtype=float)
+    env.track = wp.zeros(n, dtype=int)
+    env.gate_offset = wp.zeros((n, n_gates), dtype=wp.vec3)
+    env.episode_length = wp.zeros(n, dtype=int)
+    env.rng = wp.array(12345 + np.arange(n), dtype=wp.uint32)
     render(camera_params(cfg, **kwargs), table, env, cb, n_gates)
-    return cb.image.numpy()[0, 0]
+    return cb.image.numpy()[:, 0]
+
+
+def kernel_image(cfg: CameraConfig, gates: list[Gate], border: float, pos, quat, **kwargs) -> np.ndarray:
+    """The newest frame the kernels draw for one env at (pos, quat)."""
+    return kernel_images(cfg, gates, border, np.array([[*pos, *quat]]), **kwargs)[0]
 
 
 def camera_frame(cfg: CameraConfig, pos, quat) -> tuple[np.ndarray, np.ndarray]:
@@ -273,6 +278,38 @@ def test_culling_keeps_every_pixel_of_a_brute_force_ray_test(mode, seed):
     assert np.count_nonzero(img != ref) <= 4  # pixel centres within float32 rounding of an edge
     # A thread per row (the GPU's launch) draws the same image as a thread per image (the CPU's).
     np.testing.assert_array_equal(img, kernel_image(cfg, gates, 0.15, pos, quat, rows_per_thread=1))
+
+
+def _random_quat(rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random rotation, w, x, y, z."""
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+@pytest.mark.parametrize("mode", ["mask", "edges"])
+def test_culling_changes_no_pixel_in_a_thousand_random_views(mode):
+    """The row spans are exact: the render equals the one that ray-tests every pixel of every gate's
+    box, pixel for pixel, over random views among random gates (close ones, gates across the near
+    plane or behind the camera, edge-on ones), in both launch layouts."""
+    rng = np.random.default_rng(7)
+    gates = [
+        Gate(
+            position=list(rng.uniform([-5, -5, 0], [5, 5, 3])),
+            quat=list(_random_quat(rng)),
+            size=list(rng.uniform(0.4, 1.5, 2)),
+        )
+        for _ in range(6)
+    ]
+    n = 1000
+    near_gate = np.array([gates[k].position for k in rng.integers(0, 6, n)]) + rng.normal(0, 0.6, (n, 3))
+    pos = np.where(rng.random((n, 1)) < 0.5, near_gate, rng.uniform([-6, -6, 0], [6, 6, 3], (n, 3)))
+    quat = np.array([_random_quat(rng) for _ in range(n)])
+    qpos = np.concatenate([pos, quat], 1)
+    cfg = dataclasses.replace(CAM, mode=mode)
+    img = kernel_images(cfg, gates, 0.15, qpos)
+    assert img.sum() > 20 * n  # most views see gates
+    np.testing.assert_array_equal(img, kernel_images(cfg, gates, 0.15, qpos, cull=False))
+    np.testing.assert_array_equal(img, kernel_images(cfg, gates, 0.15, qpos, rows_per_thread=1))
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -107,6 +107,7 @@ CameraParams = params_struct(
     pixel_noise=float,  # std of Gaussian noise added to every pixel
     dropout=float,  # probability that a drawn pixel reads 0
     rows_per_thread=int,  # image rows one thread of `camera_render` draws
+    cull=bool,  # test only the columns of a gate's frame region (off: its whole box; for the tests)
 )
 
 
@@ -116,9 +117,11 @@ def camera_params(
     pixel_noise: float = 0.0,
     dropout: float = 0.0,
     rows_per_thread: int | None = None,
+    cull: bool = True,
 ):
     """The kernel constants of a `camera:` section and its randomisation (`randomize.camera_*`);
-    `rows_per_thread`: 1 on a GPU, None (the whole image) on the CPU."""
+    `rows_per_thread`: 1 on a GPU, None (the whole image) on the CPU; `cull=False` ray-tests every
+    pixel of a gate's box (the reference the culling is tested against)."""
     return fill(
         CameraParams,
         cfg,
@@ -128,6 +131,7 @@ def camera_params(
         pixel_noise=pixel_noise,
         dropout=dropout,
         rows_per_thread=rows_per_thread or cfg.height,
+        cull=cull,
     )
 
 
@@ -390,14 +394,14 @@ def cut(line: wp.vec4, row: float, span: wp.vec2) -> wp.vec2:
 
 
 @wp.func
-def row_columns(lines: GateLines, box: wp.vec4i, row: int) -> wp.vec4i:
+def row_columns(lines: GateLines, box: wp.vec4i, row: int, cull: bool) -> wp.vec4i:
     """The columns c0..c1 of a gate's box on this row whose rays can meet its frame or an edge band,
     and those of them, k0..k1, that see through its opening clear of the band (none: k0 > c1).
     Rows of a few columns are tested whole: cutting them costs more than it saves."""
     fr = float(row)
     c0 = box[2]
     c1 = box[3]
-    if c1 - c0 < CULL_MIN_COLUMNS:
+    if c1 - c0 < CULL_MIN_COLUMNS or not cull:
         return wp.vec4i(c0, c1, c1 + 1, c1)
     span = wp.vec2(float(c0), float(c1))
     for k in range(6):  # toward the plane, beyond `near`, the outer rectangle's sides
@@ -460,7 +464,7 @@ def camera_render(
         lines = cb.gate_lines[worldid, g]
         row = wp.max(box[0], first)
         while row <= wp.min(box[1], last):
-            cols = row_columns(lines, box, row)
+            cols = row_columns(lines, box, row, p.cull)
             ray0 = wp.vec3(rays[0, 0], rays[1, 0], rays[2, 0]) + float(row) * down
             col = cols[0]
             while col <= cols[1]:
