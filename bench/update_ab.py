@@ -1,6 +1,7 @@
 """Two PPO updates side by side on the same stored rollouts: rsl-rl's PPO.update against
-LeanPPO.update (`--compare lean`), or the task's own update with torch's per-tensor Adam (what
-rsl-rl's "adam" gets on the CPU) against torch's fused Adam kernel (`--compare fused_adam`).
+LeanPPO.update (`--compare lean`), the task's own update with torch's per-tensor Adam (what
+rsl-rl's "adam" gets on the CPU) against torch's fused Adam kernel (`--compare fused_adam`), or
+the task's own update on torch's default intra-op threads against one thread (`--compare threads`).
 
 Builds the task's trainer, runs warm-up iterations, then per round collects one rollout and times
 both updates of it from the same weights, optimizer state and RNG seed, in alternating order (each
@@ -9,6 +10,7 @@ the largest weight difference between the two results.
 
     python bench/update_ab.py --task race_circle --device cpu --rounds 7
     python bench/update_ab.py --task hover --device cpu --compare fused_adam --rounds 15
+    python bench/update_ab.py --task hover --device cpu --compare threads --rounds 15
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ def main() -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
-    p.add_argument("--compare", choices=["lean", "fused_adam"], default="lean")
+    p.add_argument("--compare", choices=["lean", "fused_adam", "threads"], default="lean")
     args = p.parse_args()
 
     extra = ["ppo.lean_update=true"] if args.compare == "lean" else []
@@ -51,9 +53,16 @@ def main() -> None:
     if args.compare == "lean":
         assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
         variants = {"rsl_rl": (lambda: None, lambda: PPO.update(alg)), "lean": (lambda: None, alg.update)}
-    else:
+    elif args.compare == "fused_adam":
         assert torch.device(tr.device).type == "cpu", "--compare fused_adam: the CPU only"
         variants = {"adam": (lambda: adam_kernel(False), alg.update), "fused": (lambda: adam_kernel(True), alg.update)}
+    else:
+        assert torch.device(tr.device).type == "cpu", "--compare threads: the CPU only"
+        default = torch.get_num_threads()
+        variants = {
+            f"{default}_threads": (lambda: torch.set_num_threads(default), alg.update),
+            "1_thread": (lambda: torch.set_num_threads(1), alg.update),
+        }
     names = tuple(variants)  # (reference, candidate), in the order printed
     first, second = names
     for _ in range(args.warmup):
@@ -97,7 +106,8 @@ def main() -> None:
         f"{cfg.ppo.num_mini_batches} minibatches of {n // cfg.ppo.num_mini_batches}), medians of {args.rounds}:"
     )
     label = {"rsl_rl": "rsl-rl PPO.update", "lean": "LeanPPO.update", "adam": "Adam", "fused": "fused Adam"}
-    print(f"  {label[first]} {ref:.3f} s   {label[second]} {new:.3f} s   ratio {ref / new:.2f}x")
+    first_label, second_label = label.get(first, first), label.get(second, second)
+    print(f"  {first_label} {ref:.3f} s   {second_label} {new:.3f} s   ratio {ref / new:.2f}x")
     print("  all: " + ", ".join(f"{n} {[round(t, 3) for t in times[n]]}" for n in names))
     # The two agree to 1e-5 on small rollouts (tests/test_lean_ppo.py). On full-size ones rounding
     # differences grow through Adam's per-weight normalisation (race_circle with ppo.schedule=fixed:
