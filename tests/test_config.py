@@ -76,6 +76,7 @@ def test_bad_bases_are_one_line_errors(tmp_path, text, message):
         ("race.spawn_max_tilt_rad=-1", "'race.spawn_max_tilt_rad'"),
         ("randomize.obs_noise.rates=-1", "'randomize.obs_noise.rates'"),
         ("controller.kp=[1, 2]", "'controller.kp'"),
+        ("policy.activation=silu", "'policy.activation'"),  # rsl-rl calls it 'swish'
     ],
 )
 def test_a_schema_check_names_the_key_where_the_file_sets_it(override, key):

@@ -123,8 +123,10 @@ class PolicyConfig:
     """Hidden layer widths of the actor."""
     critic_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
     """Hidden layer widths of the critic."""
-    activation: str = "elu"
-    """Activation function name understood by rsl-rl."""
+    activation: Literal[
+        "elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish", "identity"
+    ] = "elu"
+    """Activation function, by rsl-rl's name ('swish' is SiLU)."""
     init_std: float = 1.0
     """Initial action standard deviation (normalized action units)."""
     distribution: Literal["gaussian", "beta"] = "gaussian"
