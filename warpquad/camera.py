@@ -9,13 +9,14 @@ al., RSS 2024): the gates alone, as binary pixels, which a few kernels draw with
 Every pixel casts its ray and takes the nearest gate plane it meets within a frame (or an edge
 band), so the near plane, the image border and occlusion (nearer gates over farther ones) come out
 of the ray test itself. Two kernels per step:
-1. `camera_gates` (per env and gate): the camera pose from the body pose, each gate's pose in the
-   camera frame and the pixel box its frame can cover (culling the rest of the image);
-2. `camera_render` (per env and block of rows): for each row, each gate's columns whose rays
-   can meet its frame or edge band (the box, cut to the row's span of the outer rectangle, less
-   the span that sees through the opening), the ray test; then noise and dropout. The frames form
-   a ring: this step's goes into slot `frame_slot`, which the host advances before every step, and
-   a new episode fills every slot with its first frame.
+1. `camera_gates` (per env and gate on a GPU, per env on the CPU): the camera pose from the body
+   pose; for each gate its pose in the camera frame, the pixel box its frame can cover, and its
+   frame region and its opening as half-planes over the pixels (`region_lines`: the edge band is
+   edge_px pixels at the hit's depth, which makes both linear in the pixel, so they are exact);
+2. `camera_render` (per env and block of rows): gate by gate, on each row of its box, the ray test
+   on the columns of its frame region less those of its opening; then noise and dropout. The
+   frames form a ring: this step's goes into slot `frame_slot`, which the host advances before
+   every step, and a new episode fills every slot with its first frame.
    `FrameHistory` orders the ring newest first for the actor, in the copy the observation needs
    anyway (moving the frames down in the kernel cost as much as drawing them).
 
