@@ -160,7 +160,7 @@ class CameraBuffers:
     """Per-env camera state (one shard's views)."""
 
     camera_tilt: wp.array(dtype=float)  # the env's up-tilt this episode (rad)
-    gate_rays: wp.array2d(dtype=wp.mat33)  # envs x max gates: pixel rays in the gate frame (see `ray_columns`)
+    gate_rays: wp.array2d(dtype=wp.mat33)  # envs x max gates: pixel rays in the gate frame (see `gate_view`)
     gate_origin: wp.array2d(dtype=wp.vec3)  # the camera's position in each gate's frame (m)
     gate_box: wp.array2d(dtype=wp.vec4i)  # pixel box a gate can cover: row0, row1, col0, col1 (empty: row0 > row1)
     gate_lines: wp.array2d(dtype=GateLines)  # envs x max gates: the half-planes of `region_lines`
