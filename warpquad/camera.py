@@ -103,6 +103,7 @@ CameraParams = params_struct(
     doc="`camera:` by name, the focal length, and the randomisation of what the camera sees.",
     edges=bool,  # mode 'edges' (else 'mask')
     focal_px=float,
+    band_per_m=float,  # 'edges': an edge band's half width on the gate per metre of depth (edge_px / f); 'mask': 0
     tilt_rad=float,  # nominal up-tilt
     tilt_noise_rad=float,  # per-env tilt: nominal + uniform(+- this), drawn at each episode's first frame
     pixel_noise=float,  # std of Gaussian noise added to every pixel
@@ -127,6 +128,7 @@ def camera_params(
         CameraParams,
         cfg,
         edges=cfg.mode == "edges",
+        band_per_m=cfg.edge_px / cfg.focal_px if cfg.mode == "edges" else 0.0,
         tilt_rad=math.radians(cfg.tilt_deg),
         tilt_noise_rad=math.radians(tilt_noise_deg),
         pixel_noise=pixel_noise,
@@ -315,9 +317,7 @@ def gate_view(
     )
     cb.gate_rays[worldid, gate] = rays
     cb.gate_origin[worldid, gate] = o
-    # An edge band is edge_px pixels wide at its hit's depth t: band t metres on the gate.
-    band = wp.where(p.edges, p.edge_px * inv_f, 0.0)
-    region_lines(o, rays, p.near, outer, half, band, worldid, gate, cb.gate_lines)
+    region_lines(o, rays, p.near, outer, half, p.band_per_m, worldid, gate, cb.gate_lines)
 
 
 @wp.kernel
@@ -443,7 +443,6 @@ def camera_render(
     first = block * p.rows_per_thread
     last = wp.min(first + p.rows_per_thread, p.height) - 1
     d = wp.where(cb.depth.shape[0] == 1, 0, worldid)  # the depth scratch's image
-    band = p.edge_px / p.focal_px
     # The loops are `while` loops: on the CPU, Warp's iterator of a `range` with bounds known only
     # at run time costs about three times a pixel's clearing (BENCHMARKS.md, issue 24).
     row = first
@@ -472,7 +471,7 @@ def camera_render(
                 if col == cols[2]:  # jump over the opening
                     col = cols[3] + 1
                 if col <= cols[1]:
-                    hit = ray_value(p.near, p.edges, band, half, gates.border, o, ray0 + float(col) * step)
+                    hit = ray_value(p.near, p.edges, p.band_per_m, half, gates.border, o, ray0 + float(col) * step)
                     if hit[0] > 0.0 and hit[0] < cb.depth[d, row, col]:
                         cb.depth[d, row, col] = hit[0]
                         cb.image[worldid, f, row, col] = hit[1]
