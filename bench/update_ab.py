@@ -1,7 +1,9 @@
 """Two PPO updates side by side on the same stored rollouts: rsl-rl's PPO.update against
 LeanPPO.update (`--compare lean`), the task's own update with torch's per-tensor Adam (what
 rsl-rl's "adam" gets on the CPU) against torch's fused Adam kernel (`--compare fused_adam`), or
-the task's own update on torch's default intra-op threads against one thread (`--compare threads`).
+the task's own update on torch's default intra-op threads against one thread (`--compare threads`),
+or a camera task's update with its frames and convolutions in channels-last memory (the CPU default)
+against the contiguous layout rsl-rl allocates (`--compare channels_last`).
 
 Builds the task's trainer, runs warm-up iterations, then per round collects one rollout and times
 both updates of it from the same weights, optimizer state and RNG seed, in alternating order (each
@@ -11,6 +13,7 @@ the largest weight difference between the two results.
     python bench/update_ab.py --task race_circle --device cpu --rounds 7
     python bench/update_ab.py --task hover --device cpu --compare fused_adam --rounds 15
     python bench/update_ab.py --task hover --device cpu --compare threads --rounds 15
+    python bench/update_ab.py --task race_circle_camera --device cpu --compare channels_last --rounds 5
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from rsl_rl.algorithms import PPO
 
 from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
+from warpquad.training.rsl import frames_channels_last
 
 
 def main() -> None:
@@ -35,7 +39,7 @@ def main() -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
-    p.add_argument("--compare", choices=["lean", "fused_adam", "threads"], default="lean")
+    p.add_argument("--compare", choices=["lean", "fused_adam", "threads", "channels_last"], default="lean")
     args = p.parse_args()
 
     extra = ["ppo.lean_update=true"] if args.compare == "lean" else []
@@ -56,6 +60,17 @@ def main() -> None:
     elif args.compare == "fused_adam":
         assert torch.device(tr.device).type == "cpu", "--compare fused_adam: the CPU only"
         variants = {"adam": (lambda: adam_kernel(False), alg.update), "fused": (lambda: adam_kernel(True), alg.update)}
+    elif args.compare == "channels_last":
+        assert cfg.has_camera and torch.device(tr.device).type == "cpu", "--compare channels_last: a camera task, CPU"
+
+        def contiguous() -> None:
+            for cnn in alg.actor.cnns.values():
+                cnn.to(memory_format=torch.contiguous_format)
+            stored = alg.storage.observations
+            for key in list(stored.keys()):
+                stored[key] = stored[key].contiguous()
+
+        variants = {"contiguous": (contiguous, alg.update), "channels_last": (lambda: frames_channels_last(alg), alg.update)}
     else:
         assert torch.device(tr.device).type == "cpu", "--compare threads: the CPU only"
         default = torch.get_num_threads()

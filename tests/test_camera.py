@@ -434,9 +434,40 @@ def test_ppo_trains_a_cnn_actor_beside_an_mlp_critic(tmp_path):
     from warpquad.tasks import load_task_config
     from warpquad.training import Trainer
 
-    cfg = load_task_config("race_circle_camera", ["num_envs=16", "runner.num_steps_per_env=8"])
+    # Two world shards, as a CPU run of the task's size has: the frame copy runs in their threads,
+    # outside the rollout's inference mode.
+    sets = ["num_envs=16", "runner.num_steps_per_env=8", "sim.cpu_threads=2", "sim.min_worlds_per_thread=8"]
+    cfg = load_task_config("race_circle_camera", sets)
     tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    assert tr.env.num_shards == 2
     assert isinstance(tr.alg.actor, CNNModel) and type(tr.alg.critic) is MLPModel
     before = [p.detach().clone() for p in tr.alg.actor.cnns.parameters()]
-    tr.learn(1)
+    tr.learn(2)
     assert any(not torch.equal(a, b) for a, b in zip(before, tr.alg.actor.cnns.parameters(), strict=True))
+    tr.env.get_observations()  # outside inference mode, after frames written inside it
+
+
+def test_frames_in_channels_last_memory_change_no_value(tmp_path):
+    """On the CPU the stored frames and the convolutions are channels-last (each pixel's frames
+    side by side): the same shapes, the same stored values as the env's observation, and the
+    actor's output equal to the contiguous layout's."""
+    from warpquad.tasks import load_task_config
+    from warpquad.training import Trainer
+
+    cfg = load_task_config("race_circle_camera", ["num_envs=16", "runner.num_steps_per_env=4"])
+    tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    first = tr.env.get_observations()["camera"].clone()
+    tr.collect()
+    stored = tr.alg.storage.observations
+    frames = stored["camera"]
+    assert frames.shape == (4, 16, cfg.camera.frames, cfg.camera.height, cfg.camera.width)
+    assert frames.flatten(0, 1).is_contiguous(memory_format=torch.channels_last)
+    assert torch.equal(frames[0], first) and first.abs().sum() > 0  # the rollout's first frames
+    batch = stored.flatten(0, 1)[torch.randperm(64)[:32]]
+    assert batch["camera"].is_contiguous(memory_format=torch.channels_last)  # the minibatch gather keeps it
+    with torch.no_grad():
+        fast = tr.alg.actor(batch)
+        for cnn in tr.alg.actor.cnns.values():
+            cnn.to(memory_format=torch.contiguous_format)
+        plain = tr.alg.actor(batch.apply(lambda t: t.contiguous()))
+    torch.testing.assert_close(fast, plain, rtol=1e-5, atol=1e-6)

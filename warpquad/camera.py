@@ -565,7 +565,10 @@ class FrameHistory:
             # and its storage is used by no view.
             if sys.getrefcount(self._pool[i]) == 2 and _storage_users(self._pool[i]) == 1:
                 return self._pool[i]
-        out = torch.empty_like(like)
+        # A normal tensor, not an inference tensor: the copy runs in the shards' threads, which are
+        # outside torch.inference_mode (it is per thread), and get_observations() may run outside it.
+        with torch.inference_mode(False):
+            out = torch.empty_like(like)
         if len(self._pool) < self.POOL:
             self._pool.append(out)
         return out

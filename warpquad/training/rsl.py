@@ -199,4 +199,22 @@ class Runner(OnPolicyRunner):
 def make_runner(env: WarpEnv, cfg: TaskConfig, device: str) -> OnPolicyRunner:
     """rsl-rl's runner (it builds PPO, the actor and the critic), without its model printout."""
     with contextlib.redirect_stdout(io.StringIO()):
-        return Runner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
+        runner = Runner(env, rsl_rl_train_cfg(cfg), log_dir=None, device=device)
+    if cfg.has_camera and torch.device(device).type == "cpu":
+        frames_channels_last(runner.alg)
+    return runner
+
+
+def frames_channels_last(alg: Any) -> None:
+    """Keep the actor's convolutions and the stored frames in channels-last memory (each pixel's
+    k frames side by side). oneDNN's CPU convolutions run on it about 1.5x faster, forward and
+    backward (BENCHMARKS.md, issue 24); the values, their shapes and the checkpoints are unchanged.
+    The minibatch gather keeps the stored layout, so the update's convolutions get it as well."""
+    model = getattr(alg, "student", None) or alg.actor
+    for cnn in model.cnns.values():
+        cnn.to(memory_format=torch.channels_last)
+    stored = alg.storage.observations
+    for key in list(stored.keys()):
+        buf = stored[key]
+        if buf.dim() == 5:  # steps x envs x C x H x W: the same shape over (steps, envs, H, W, C) memory
+            stored[key] = buf.permute(0, 1, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)
