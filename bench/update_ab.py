@@ -70,7 +70,10 @@ def main() -> None:
             for key in list(stored.keys()):
                 stored[key] = stored[key].contiguous()
 
-        variants = {"contiguous": (contiguous, alg.update), "channels_last": (lambda: frames_channels_last(alg), alg.update)}
+        variants = {
+            "contiguous": (contiguous, alg.update),
+            "channels_last": (lambda: frames_channels_last(alg), alg.update),
+        }
     else:
         assert torch.device(tr.device).type == "cpu", "--compare threads: the CPU only"
         default = torch.get_num_threads()
