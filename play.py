@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": result.steps * lp.env.step_dt,
         "episodes_finished": ep["episodes"],
         "crashed": result.crashed,
-        **{k: ep[k] for k in ("crash_rate", "distance_to_target_mean", "final_distance", "episode_length")},
+        **{k: ep[k] for k in ("crash_rate", "distance_to_target_mean", "final_distance", "episode_length") if k in ep},
     }
     if race:
         metrics.update(

@@ -61,3 +61,22 @@ def test_play_writes_metrics_recording_and_exports(hover_checkpoint, tmp_path):
     lp = load_policy(hover_checkpoint, 4, "cpu")
     obs = lp.env.get_observations()
     torch.testing.assert_close(jit(obs["policy"]), lp.policy(obs))
+
+
+def test_play_flies_and_evaluates_a_cartpole_checkpoint(tmp_path):
+    """play.py on the one task without a vehicle: the rollout and the nominal evaluation run, and a
+    vehicle perturbation is a one-line error (both used to fail on the missing randomize: section)."""
+    run = tmp_path / "run"
+    cfg = load_task_config("cartpole", ["num_envs=16", "runner.num_steps_per_env=8", "runner.max_iterations=1"])
+    Trainer(cfg, "cpu", run, quiet=True).learn()
+    js = tmp_path / "m.json"
+    base = [sys.executable, "play.py", "--checkpoint", str(run / "model_0.pt"), "--steps", "40", "--num-envs", "4"]
+    proc = subprocess.run([*base, "--episodes", "4", "--json", str(js)], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    ev = json.loads(js.read_text())["evaluation"]["nominal"]
+    assert ev["episodes"] == 4 and 0.0 <= ev["success_rate"] <= 1.0
+    assert ev["crash_rate"] == 1.0 - ev["success_rate"]  # one episode per env: a fall or a time-out
+    assert "max_speed_m_s" not in ev
+    bad = subprocess.run([*base, "--episodes", "4", "--perturb", "mass+20"], cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode != 0
+    assert bad.stderr.strip().splitlines()[-1].startswith("error: --perturb mass+20: task 'cartpole'")

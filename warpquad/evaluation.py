@@ -23,6 +23,7 @@ from warpquad.config import TaskConfig
 from warpquad.errors import ConfigError
 from warpquad.randomize import RandomizeConfig
 from warpquad.schema import TRACK_DIR, read_yaml
+from warpquad.tasks.quad import QuadEnv
 from warpquad.tasks.race import RaceEnv
 from warpquad.tasks.race.config import track_overrides
 from warpquad.tracks import load_track
@@ -67,7 +68,11 @@ def section_overrides(data: dict, prefix: str = "") -> list[str]:
 
 def perturbation_overrides(name_or_file: str, cfg: TaskConfig) -> list[str]:
     """The config overrides of a perturbation set: the checkpoint's randomisation reset to nominal,
-    then the set's own values."""
+    then the set's own values. A task without a vehicle to perturb (cart-pole) flies only 'nominal'."""
+    if not hasattr(cfg, "randomize"):
+        if name_or_file == "nominal":
+            return []
+        raise ConfigError(f"--perturb {name_or_file}: task '{cfg.task}' has no vehicle to perturb (only 'nominal')")
     nominal = RandomizeConfig()
     reset = [f"randomize.{f.name}={getattr(nominal, f.name)}" for f in fields(nominal) if f.name != "obs_noise"]
     reset += [f"randomize.obs_noise.{f.name}=0.0" for f in fields(nominal.obs_noise)]
@@ -153,9 +158,9 @@ def run_episodes(env, policy) -> dict:
         "episodes": n,
         "episode_s": env.max_episode_length * env.step_dt,
         "crash_rate": float(crashed.float().mean()),
-        "max_speed_m_s": float(max_speed.max()),
-        "mean_max_speed_m_s": float(max_speed.mean()),
     }
+    if isinstance(env, QuadEnv):  # a free body's speed (cart-pole's first velocities are a slider and a hinge)
+        out |= {"max_speed_m_s": float(max_speed.max()), "mean_max_speed_m_s": float(max_speed.mean())}
     if race:
         out |= {
             "gates_per_episode": float(gates.float().mean()),
@@ -173,7 +178,9 @@ def run_episodes(env, policy) -> dict:
         # The step kernel records the distance at each time-out before the masked reset moves the
         # quad. Only first episodes time out within the loop (a restart after a crash has less
         # than an episode left), so this is their mean; NaN when every episode crashed.
-        out["final_distance_mean"] = env.episode_stats(clear=True)["final_distance"]
+        stats = env.episode_stats(clear=True)
+        if "final_distance" in stats:  # hover's
+            out["final_distance_mean"] = stats["final_distance"]
     return out
 
 
