@@ -72,12 +72,17 @@ def _assert_within_limits(track: Track, cfg: TrackGenConfig) -> None:
     assert cfg.gate_size[0] * lo_s <= w <= cfg.gate_size[0] * hi_s
     assert cfg.gate_size[1] * lo_s <= h <= cfg.gate_size[1] * hi_s
     assert pos[:, 2].min() - h / 2 > cfg.floor
-    # Start pose: on the ground, start_distance behind gate 0, facing it, inside the world box.
+    # Start pose: on the ground, start_distance (up to start_distance_max) behind gate 0, within
+    # start_bearing_deg of its axis, facing gate 0, inside the world box.
     start, g0 = np.array(track.start_position), pos[0]
     assert start[2] == cfg.start_height
     to_gate = (g0 - start)[:2]
-    assert np.linalg.norm(to_gate) == pytest.approx(cfg.start_distance, abs=2e-3)
+    assert cfg.start_distance - 2e-3 <= np.linalg.norm(to_gate) <= cfg.start_reach + 2e-3
     assert np.dot(_forward(track.start_quat)[:2], to_gate / np.linalg.norm(to_gate)) > 0.999
+    off_axis = math.degrees(
+        math.acos(min(1.0, np.dot(_forward(track.gates[0].quat)[:2], to_gate) / np.linalg.norm(to_gate)))
+    )
+    assert off_axis <= cfg.start_bearing_deg + 0.1
     low, high = np.array(track.world_low), np.array(track.world_high)
     # Split-S dives reach half the drop beyond the top gate, along its facing.
     apex = [
@@ -190,6 +195,26 @@ def test_point_gate_scale_keeps_earlier_tracks(name: str, overrides: dict, first
     no arena changes nothing, so the training sets of existing configs stay the same."""
     cfg = preset(name, **overrides, gate_scale=[1.0, 1.0], arena=None)
     assert _digest([generate_track(cfg, first_seed + s) for s in range(5)]) == digest
+
+
+@pytest.mark.parametrize("arena", [None, "room"])
+def test_oblique_far_starts_meet_their_limits(arena: str | None) -> None:
+    """start_bearing_deg and start_distance_max draw each track's start over the whole range, off
+    gate 0's axis and facing it (split_s's start is 7 m out, 31 deg off), within every limit."""
+    if arena is None:
+        cfg = preset("cf2", **LEVEL3, start_distance_max=8.0, start_bearing_deg=45.0)
+    else:
+        cfg = preset("room", start_distance_max=1.6, start_bearing_deg=40.0)
+    bearings, distances = [], []
+    for seed in range(30):
+        t = generate_track(cfg, 30000 + seed)
+        _assert_within_limits(t, cfg)
+        to_gate = (np.array(t.gates[0].position) - np.array(t.start_position))[:2]
+        axis = _forward(t.gates[0].quat)[:2]
+        bearings.append(math.degrees(math.atan2(axis[0] * to_gate[1] - axis[1] * to_gate[0], axis @ to_gate)))
+        distances.append(float(np.linalg.norm(to_gate)))
+    assert min(bearings) < -0.5 * cfg.start_bearing_deg and max(bearings) > 0.5 * cfg.start_bearing_deg
+    assert max(distances) - min(distances) > 0.5 * (cfg.start_reach - cfg.start_distance)
 
 
 @pytest.mark.parametrize(("name", "loop"), SPLIT_KINDS)
@@ -329,6 +354,9 @@ def test_report_measures_the_shipped_tracks() -> None:
         ("start_height", 3.0, "trackgen.start_height"),
         ("world_margin", 0.1, "trackgen.world_margin"),
         ("max_tries", 0, "trackgen.max_tries"),
+        ("start_distance_max", 1.0, "trackgen.start_distance_max"),  # below cf2's 1.3 m start_distance
+        ("start_bearing_deg", 90.0, "trackgen.start_bearing_deg"),
+        ("start_bearing_deg", -10.0, "trackgen.start_bearing_deg"),
         ("gate_scale", [1.2, 1.0], "trackgen.gate_scale"),
         ("gate_scale", [0.0, 1.0], "trackgen.gate_scale"),
         ("gate_scale", [1.0], "trackgen.gate_scale"),

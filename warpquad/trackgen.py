@@ -90,6 +90,12 @@ class TrackGenConfig:
     start_distance: float = 1.3
     """The start pose stands this far (m, horizontally) behind gate 0, facing it; it and its
     take-off line to gate 0 keep a gate size away from every other gate."""
+    start_distance_max: float | None = None
+    """If set, the start's distance is drawn per track in [start_distance, start_distance_max] (m)."""
+    start_bearing_deg: float = 0.0
+    """The start's bearing from gate 0 is drawn per track within +-this (deg) of straight behind
+    it, and the start pose faces gate 0: a take-off that meets the gate obliquely, as split_s's
+    start (7 m out, 31 deg off its gate 0's axis) does. 0: straight behind."""
     start_height: float = 0.2
     """Height (m) of the start pose: on the ground, as in the shipped tracks."""
     world_margin: float = 1.5
@@ -126,6 +132,9 @@ class TrackGenConfig:
         require(self.min_clearance > 0, "min_clearance", "must be > 0")
         require(self.min_clearance >= max(big), "min_clearance", "must be >= the largest gate size")
         require(self.start_distance > 0, "start_distance", "must be > 0")
+        far = self.start_distance_max is None or self.start_distance_max >= self.start_distance
+        require(far, "start_distance_max", "must be >= start_distance")
+        require(0 <= self.start_bearing_deg < 90, "start_bearing_deg", "must be in [0, 90) deg")
         require(self.floor < self.start_height < hr[0], "start_height", "must be above floor, below gates")
         clear = hr[0] - big[1] / 2 > self.floor
         require(clear, "height_range", "the lowest (largest) gate's frame must clear the floor")
@@ -145,9 +154,14 @@ class TrackGenConfig:
         require(min(inner) > 0, "arena", "must be more than 2 world_margin wide on x and y")
         reach = math.hypot(*inner)  # the farthest two points of the course can be apart in x, y
         require(self.min_spacing <= math.hypot(reach, hr[1] - hr[0]), "arena", "too small for min_spacing")
-        require(self.start_distance <= reach, "arena", "too small for start_distance")
+        require(self.start_reach <= reach, "arena", "too small for start_distance")
         top = hr[1] + self.max_gate_size[1] / 2 + m  # the highest frame and its margin
         require(top <= self.floor + a[2], "arena", "too low: height_range high + half a gate + world_margin")
+
+    @property
+    def start_reach(self) -> float:
+        """The farthest the start pose may stand from gate 0 (m, horizontally)."""
+        return self.start_distance if self.start_distance_max is None else self.start_distance_max
 
     @property
     def max_gate_size(self) -> list[float]:
@@ -201,6 +215,11 @@ def yaw_quat(yaw: float) -> list[float]:
 
 def _heading(v: np.ndarray) -> np.ndarray:
     return np.array([math.cos(v), math.sin(v)]) if np.ndim(v) == 0 else np.stack([np.cos(v), np.sin(v)], -1)
+
+
+def _bearing(a: np.ndarray, b: np.ndarray) -> float:
+    """Yaw (rad) of the horizontal direction from a to b."""
+    return math.atan2(float(b[1] - a[1]), float(b[0] - a[0]))
 
 
 def _wrap(a: float) -> float:
@@ -392,12 +411,30 @@ def limit_violation(report: dict[str, Any], cfg: TrackGenConfig) -> str | None:
 
 @dataclass
 class _Plan:
-    """Stations of a course before rounding: x, y, entry height, pair flag and gate yaw."""
+    """Stations of a course before rounding: x, y, entry height, pair flag and gate yaw, and the
+    start pose's x, y (None: start_distance straight behind gate 0)."""
 
     xy: np.ndarray
     z: np.ndarray
     pair: np.ndarray
     yaw: np.ndarray
+    start: np.ndarray | None = None
+
+    def start_xy(self, cfg: TrackGenConfig) -> np.ndarray:
+        if self.start is not None:
+            return self.start
+        return self.xy[0] - cfg.start_distance * _heading(self.yaw[0])
+
+
+def _place_start(rng: np.random.Generator, cfg: TrackGenConfig, plan: _Plan) -> _Plan:
+    """The plan with its start drawn at a bearing and distance from gate 0 (start_bearing_deg,
+    start_distance_max); unchanged, and no number drawn, when neither is set."""
+    if cfg.start_bearing_deg == 0 and cfg.start_distance_max is None:
+        return plan
+    bearing = math.radians(cfg.start_bearing_deg) * rng.uniform(-1.0, 1.0)
+    d = float(rng.uniform(cfg.start_distance, cfg.start_reach))
+    start = plan.xy[0] - d * _heading(plan.yaw[0] + bearing)
+    return _Plan(plan.xy, plan.z, plan.pair, plan.yaw, start)
 
 
 def _pair_gap(cfg: TrackGenConfig) -> int:
@@ -612,7 +649,7 @@ def _open_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: floa
 def _course_points(plan: _Plan, cfg: TrackGenConfig) -> np.ndarray:
     """x, y of everything that must stay world_margin inside the world box's walls: the stations,
     the start pose and the apexes of the split-S dives."""
-    start_xy = plan.xy[0] - cfg.start_distance * _heading(plan.yaw[0])
+    start_xy = plan.start_xy(cfg)
     apex = plan.xy[plan.pair] + cfg.split_s_drop / 2 * _heading(plan.yaw[plan.pair])
     return np.vstack([plan.xy, start_xy[None], apex.reshape(-1, 2)])
 
@@ -633,7 +670,8 @@ def _fit_arena(rng: np.random.Generator, cfg: TrackGenConfig, plan: _Plan) -> _P
         return None
     t = float(theta[fits[rng.integers(len(fits))]]) + math.pi * int(rng.integers(2))
     rot = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
-    return _Plan(plan.xy @ rot.T, plan.z, plan.pair, plan.yaw + t)
+    start = None if plan.start is None else plan.start @ rot.T
+    return _Plan(plan.xy @ rot.T, plan.z, plan.pair, plan.yaw + t, start)
 
 
 def _r(x: float, nd: int = _ROUND) -> float:
@@ -650,7 +688,7 @@ def _gate_size(rng: np.random.Generator, cfg: TrackGenConfig) -> list[float]:
 
 def _build(plan: _Plan, cfg: TrackGenConfig, name: str, size: list[float]) -> Track:
     """Gates (all of `size`), start pose and world box of a plan, centred on the origin in x, y."""
-    start_xy = plan.xy[0] - cfg.start_distance * _heading(plan.yaw[0])
+    start_xy = plan.start_xy(cfg)
     pts = _course_points(plan, cfg)
     centre = (pts.min(0) + pts.max(0)) / 2
     gates = []
@@ -673,7 +711,8 @@ def _build(plan: _Plan, cfg: TrackGenConfig, name: str, size: list[float]) -> Tr
     return Track(
         gates=gates,
         start_position=start,
-        start_quat=yaw_quat(float(plan.yaw[0])),
+        # Facing gate 0 (its yaw when the start is straight behind it).
+        start_quat=yaw_quat(float(plan.yaw[0]) if plan.start is None else _bearing(start_xy, plan.xy[0])),
         world_low=low,
         world_high=high,
         loop=cfg.loop,
@@ -705,6 +744,7 @@ def generate_track(cfg: TrackGenConfig, seed: int) -> Track:
         if plan is None:
             reasons["closure"] = reasons.get("closure", 0) + 1
             continue
+        plan = _place_start(rng, cfg, plan)
         if cfg.arena is not None:
             plan = _fit_arena(rng, cfg, plan)
             if plan is None:
