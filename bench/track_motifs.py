@@ -1,0 +1,67 @@
+"""How often a task's generated courses hold a motif of a named track: a dive into a low gate
+followed by a sharp turn (split_s's first leg drops 2.63 m over 12 m to a gate 1.05 m up, then
+turns 128 degrees into a hairpin).
+
+Per training level, prints how many of its courses have a leg that drops more than --drop, and
+how many have one that drops more than --drop to a gate below --below and then turns more than
+--turn degrees; then the legs of each --track, for comparison.
+
+    python bench/track_motifs.py --task race_random_plane --track split_s
+    python bench/track_motifs.py --task race_random_plane --drop 1.5 --below 1.2 --turn 90
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from warpquad.tasks import load_task_config
+from warpquad.trackgen import generate_track
+from warpquad.tracks import Track, load_track
+
+
+def legs(track: Track) -> list[tuple[float, float, float]]:
+    """(drop m, height of the gate it ends at m, turn after that gate deg) of every leg that is
+    not a split-S pair's dive and is followed by another leg."""
+    pos = np.array([g.position for g in track.gates])
+    n = len(pos)
+    out = []
+    for i in range(n if track.loop else n - 2):
+        a, b, c = pos[i], pos[(i + 1) % n], pos[(i + 2) % n]
+        if np.allclose(a[:2], b[:2]) or np.allclose(b[:2], c[:2]):
+            continue  # a split-S pair: the dive, or the leg into its top gate (its exit turns back)
+        h1, h2 = math.atan2(b[1] - a[1], b[0] - a[0]), math.atan2(c[1] - b[1], c[0] - b[0])
+        turn = abs((h2 - h1 + math.pi) % (2 * math.pi) - math.pi)
+        out.append((float(a[2] - b[2]), float(b[2]), math.degrees(turn)))
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="race_random_plane")
+    p.add_argument("--track", action="append", default=[], help="a named track or YAML file to list")
+    p.add_argument("--drop", type=float, default=2.0, help="m")
+    p.add_argument("--below", type=float, default=1.4, help="m")
+    p.add_argument("--turn", type=float, default=120.0, help="deg")
+    args = p.parse_args()
+    levels = load_task_config(args.task, []).race.generator
+    motif_name = f"... into a gate below {args.below} m, then a turn > {args.turn} deg"
+    print(f"{args.task}: courses with a dive > {args.drop} m | {motif_name}")
+    for k, g in enumerate(levels):
+        dives = motif = 0
+        for j in range(g.num_tracks):
+            ls = legs(generate_track(g, g.seed + j))
+            dives += any(d > args.drop for d, _, _ in ls)
+            motif += any(d > args.drop and z < args.below and t > args.turn for d, z, t in ls)
+        kind = f"{g.preset or 'custom'}, {'loops' if g.loop else 'open'}"
+        print(f"  level {k} ({kind}): {dives} / {g.num_tracks} | {motif} / {g.num_tracks}")
+    for spec in args.track:
+        print(f"{spec}: legs as (drop m, gate height m, next turn deg):")
+        for d, z, t in legs(load_track(spec)):
+            print(f"  {d:6.2f} {z:6.2f} {t:7.1f}")
+
+
+if __name__ == "__main__":
+    main()
