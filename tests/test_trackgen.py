@@ -217,6 +217,36 @@ def test_oblique_far_starts_meet_their_limits(arena: str | None) -> None:
     assert max(distances) - min(distances) > 0.5 * (cfg.start_reach - cfg.start_distance)
 
 
+def _dives_into_hairpins(track: Track, drop: float = 2.0, below: float = 1.4, turn_deg: float = 120.0) -> int:
+    """Legs (not of a split-S pair) that drop more than `drop` to a gate below `below`, whose next
+    leg turns more than `turn_deg` away."""
+    p = np.array([g.position for g in track.gates])
+    nxt, nxt2 = np.roll(p, -1, 0), np.roll(p, -2, 0)
+    v1, v2 = (nxt - p)[:, :2], (nxt2 - nxt)[:, :2]
+    paired = (np.linalg.norm(v1, axis=1) < 1e-6) | (np.linalg.norm(v2, axis=1) < 1e-6)
+    cos = (v1 * v2).sum(1) / np.maximum(np.linalg.norm(v1, axis=1) * np.linalg.norm(v2, axis=1), 1e-12)
+    sharp = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) > turn_deg
+    return int(np.sum(~paired & (p[:, 2] - nxt[:, 2] > drop) & (nxt[:, 2] < below) & sharp))
+
+
+def test_dive_prob_enters_sharp_turns_low_from_high() -> None:
+    """dive_prob draws split_s's first-leg motif (a dive of more than 2 m into a low gate, then a
+    hairpin), which level-3-like loops almost never hold without it, within every limit."""
+    plain = preset("cf2", **LEVEL3)
+    diving = preset("cf2", **LEVEL3, dive_prob=1.0)
+    seeds = range(30000, 30060)
+    without = sum(_dives_into_hairpins(generate_track(plain, s)) > 0 for s in seeds)
+    with_dives = 0
+    for s in seeds:
+        t = generate_track(diving, s)
+        _assert_within_limits(t, diving)
+        with_dives += _dives_into_hairpins(t) > 0
+    assert without <= 1 and with_dives >= 6, (without, with_dives)
+    assert _dives_into_hairpins(load_track("split_s")) == 1  # the reference motif
+    with pytest.raises(ConfigError, match="'trackgen.dive_prob'.*loops only"):
+        preset("cf2", loop=False, dive_prob=0.5)
+
+
 @pytest.mark.parametrize(("name", "loop"), SPLIT_KINDS)
 def test_gates_face_along_the_path(name: str, loop: bool) -> None:
     cfg = preset(name, loop=loop, split_s_prob=0.5)
@@ -356,6 +386,8 @@ def test_report_measures_the_shipped_tracks() -> None:
         ("max_tries", 0, "trackgen.max_tries"),
         ("start_distance_max", 1.0, "trackgen.start_distance_max"),  # below cf2's 1.3 m start_distance
         ("start_bearing_deg", 90.0, "trackgen.start_bearing_deg"),
+        ("dive_prob", 1.5, "trackgen.dive_prob"),
+        ("dive_turn_deg", 180.0, "trackgen.dive_turn_deg"),
         ("start_bearing_deg", -10.0, "trackgen.start_bearing_deg"),
         ("gate_scale", [1.2, 1.0], "trackgen.gate_scale"),
         ("gate_scale", [0.0, 1.0], "trackgen.gate_scale"),

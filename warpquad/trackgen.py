@@ -84,6 +84,14 @@ class TrackGenConfig:
     layouts keep failing, the chance is halved every eighth of max_tries (fewer pairs, not none)."""
     split_s_drop: float = 1.3
     """Height (m) between the top and bottom gate of a split-S pair (split_s.yaml: 1.98 m)."""
+    dive_prob: float = 0.0
+    """Loops: the chance that a station turning by more than dive_turn_deg is entered in a dive:
+    drawn within 0.3 m of the bottom of height_range, the station before it as high as that leg's
+    climb allows (split_s's first leg drops 2.63 m to a gate 1.05 m up, then turns 128 degrees;
+    without this, 1 of 256 courses at its scale has such a leg: bench/track_motifs.py). 0: the
+    heights are drawn without regard to the turns."""
+    dive_turn_deg: float = 100.0
+    """The least turn (deg, after the gate) of a station that dive_prob may enter in a dive."""
     min_clearance: float = 1.5
     """Least distance (m) from a gate centre to any other gate or leg it is not an end of
     (split-S dives included), so the course never crosses itself through or beside a gate."""
@@ -129,6 +137,9 @@ class TrackGenConfig:
         require(self.split_s_drop > big[1], "split_s_drop", "must exceed the (largest) gate height")
         fits = self.split_s_prob == 0 or self.split_s_drop <= hr[1] - hr[0]
         require(fits, "split_s_drop", "must fit in height_range when split_s_prob > 0")
+        require(0 <= self.dive_prob <= 1, "dive_prob", "must be in [0, 1]")
+        require(self.dive_prob == 0 or self.loop, "dive_prob", "loops only (an open course draws its heights in order)")
+        require(0 < self.dive_turn_deg < 180, "dive_turn_deg", "must be in (0, 180) deg")
         require(self.min_clearance > 0, "min_clearance", "must be > 0")
         require(self.min_clearance >= max(big), "min_clearance", "must be >= the largest gate size")
         require(self.start_distance > 0, "start_distance", "must be > 0")
@@ -547,16 +558,25 @@ def _close_polygon(
 
 
 def _loop_heights(
-    rng: np.random.Generator, cfg: TrackGenConfig, pair: np.ndarray, bound: np.ndarray
+    rng: np.random.Generator, cfg: TrackGenConfig, pair: np.ndarray, bound: np.ndarray, delta: np.ndarray
 ) -> np.ndarray | None:
     """Entry (top) heights of a loop's stations: within height_range (a pair's bottom too), each
-    leg's climb within `bound`, the closing leg's included. A random start projected onto each
-    leg's climb slab in turn (POCS), the slabs a little narrower than the bound so that the sweeps
-    end in finitely many steps."""
+    leg's climb within `bound`, the closing leg's included. A random start (with dive_prob, some
+    sharp turns entered low from high: `delta` is each station's turn) projected onto each leg's
+    climb slab in turn (POCS), the slabs a little narrower than the bound so that the sweeps end
+    in finitely many steps."""
     drop = cfg.split_s_drop * pair
     lo = cfg.height_range[0] + 0.005 + drop
     hi = np.full(len(pair), cfg.height_range[1] - 0.005)
     z = rng.uniform(lo, hi)
+    if cfg.dive_prob > 0:
+        # Station i (not of a pair, nor after one) entered from i - 1 over leg i - 1's climb bound.
+        sharp = (np.abs(delta) > math.radians(cfg.dive_turn_deg)) & ~pair & ~np.roll(pair, 1)
+        dive = sharp & (rng.random(len(pair)) < cfg.dive_prob)
+        dive &= ~np.roll(dive, 1)  # no dive into the top of another
+        prev = (np.flatnonzero(dive) - 1) % len(pair)
+        z[dive] = np.minimum(hi[dive], lo[dive] + rng.uniform(0.0, 0.3, int(dive.sum())))
+        z[prev] = np.minimum(hi[prev], z[dive] + 0.95 * bound[prev])
     src, dst = np.arange(len(pair)), (np.arange(len(pair)) + 1) % len(pair)
     for _ in range(100):
         climb = z[dst] - (z[src] - drop[src])
@@ -607,7 +627,7 @@ def _loop_plan(rng: np.random.Generator, cfg: TrackGenConfig, n: int, prob: floa
     delta, leg = closed
     if np.any(delta < lo - 1e-9) or np.any(delta > hi + 1e-9) or abs(delta.sum() - target) > 1e-9:
         return None
-    z = _loop_heights(rng, cfg, pair, _climb_bound(cfg, leg))
+    z = _loop_heights(rng, cfg, pair, _climb_bound(cfg, leg), delta)
     if z is None:
         return None
     turn = delta + math.pi * pair
