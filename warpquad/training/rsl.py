@@ -207,10 +207,10 @@ def make_runner(env: WarpEnv, cfg: TaskConfig, device: str) -> OnPolicyRunner:
 
 def frames_channels_last(alg: Any) -> None:
     """Keep the actor's convolutions and the stored frames in channels-last memory (each pixel's
-    k frames side by side). oneDNN's CPU convolutions run on it about 1.5x faster, forward and
-    backward (BENCHMARKS.md, issue 24); the values, their shapes and the checkpoints are unchanged.
+    k frames side by side), where oneDNN's CPU convolutions run faster: race_circle_camera's update
+    1.22x (BENCHMARKS.md, issue 24). The values, their shapes and the checkpoints are unchanged.
     The minibatch gather keeps the stored layout, so the update's convolutions get it as well."""
-    model = getattr(alg, "student", None) or alg.actor
+    model = alg.student if isinstance(alg, Distillation) else alg.actor
     for cnn in model.cnns.values():
         cnn.to(memory_format=torch.channels_last)
     stored = alg.storage.observations

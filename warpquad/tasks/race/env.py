@@ -153,8 +153,13 @@ class RaceEnv(QuadEnv):
             g = (self.max_gates,)
             self.frame_history = FrameHistory(cc.frames, self.wp_device)
             per_shard = {"frame_slot": lambda s: self.frame_history.slot}
-            shapes = {"gate_rays": g, "gate_origin": g, "gate_box": g, "gate_lines": g}
-            shapes["image"] = (cc.frames, cc.height, cc.width)
+            shapes = {
+                "gate_rays": g,
+                "gate_origin": g,
+                "gate_box": g,
+                "gate_lines": g,
+                "image": (cc.frames, cc.height, cc.width),
+            }
             if self.device.type == "cpu":
                 # A shard's thread draws its envs one by one: one depth image per shard, which stays in
                 # cache. The whole batch (resets) shares shard 0's: it never runs beside a shard.
