@@ -4,7 +4,8 @@ Per track, N deterministic episodes at once (one per env) from the track's start
 by the spawn noise (`play.py --track T --start pose`'s evaluation): success (a lap, or an open
 course to its end, without a crash), gates per episode, crash rate, lap (open: course) time mean
 and best, and, where `--specialist TRACK=CKPT` names a checkpoint trained on that track, its best
-lap under the same protocol and the generalist's best lap over it. The last row holds the means
+lap under the same protocol and the generalist's best lap over it (`TRACK=SECONDS` gives a best lap
+recorded earlier, e.g. BENCHMARKS.md's 2.92 s on circle and 8.44 s on split_s). The last row holds the means
 over the tracks, the worst success and the mean lap ratio.
 
     python bench/track_eval.py --checkpoint runs/race_random/<run>/model_599.pt --track circle --track split_s \
@@ -26,16 +27,20 @@ from warpquad.cli import add_override_argument, fail, pick_device
 from warpquad.errors import ConfigError
 
 
-def parse_specialists(items: list[str]) -> dict[str, str]:
-    """`NAME=CKPT` pairs -> {NAME: CKPT}; a malformed or repeated name is a one-line error."""
-    out: dict[str, str] = {}
+def parse_specialists(items: list[str]) -> dict[str, str | float]:
+    """`NAME=CKPT` or `NAME=SECONDS` pairs -> {NAME: CKPT or a recorded best lap in s}; a malformed
+    or repeated name is a one-line error."""
+    out: dict[str, str | float] = {}
     for item in items:
         name, sep, ckpt = item.partition("=")
         if not sep or not name or not ckpt:
             raise ConfigError(f"--specialist '{item}' must look like TRACK=CHECKPOINT")
         if name in out:
             raise ConfigError(f"--specialist: track '{name}' given twice")
-        out[name] = ckpt
+        try:
+            out[name] = float(ckpt)
+        except ValueError:
+            out[name] = ckpt
     return out
 
 
@@ -111,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         "--specialist",
         action="append",
         default=[],
-        metavar="TRACK=CKPT",
-        help="a checkpoint trained on this track (its name or file stem): its best lap is compared (repeatable)",
+        metavar="TRACK=CKPT|SECONDS",
+        help="a checkpoint trained on this track (its name or file stem), or that checkpoint's best lap in s "
+        "as recorded in BENCHMARKS.md: the generalist's best lap is compared to it (repeatable)",
     )
     p.add_argument("--episodes", type=int, default=100, help="deterministic episodes per track, one per env")
     p.add_argument(

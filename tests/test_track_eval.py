@@ -178,6 +178,15 @@ def test_ratio_arithmetic_and_one_evaluation_per_checkpoint_and_track(ckpts, mon
     assert s["lap_ratio"] is None and s["specialist_lap_time_best_s"] is None  # the specialist flew no lap
     assert ev["summary"]["lap_ratio_mean"] == pytest.approx(4.0 / 3.2) and ev["summary"]["lap_ratio_tracks"] == 2
     assert ev["summary"]["success_rate_min_track"] == "split_s"
+    # A recorded best lap (BENCHMARKS.md's) stands in for a specialist checkpoint: nothing more is flown.
+    calls.clear()
+    ev = evaluate_tracks(gen, ["circle", "split_s"], "cpu", 4, specialists={"circle": 2.5, "split_s": spec})
+    assert sorted(calls) == sorted({(gen, "circle"), (gen, "split_s"), (spec, "split_s")})
+    c, s = ev["rows"]
+    assert c["lap_ratio"] == pytest.approx(4.0 / 2.5) and c["specialist_lap_time_best_s"] == 2.5
+    assert c["lap_ratio_mean"] is None and c["specialist_success_rate"] is None
+    with pytest.raises(ConfigError, match="recorded lap must be > 0 s"):
+        evaluate_tracks(gen, ["circle"], "cpu", 4, specialists={"circle": 0.0})
 
 
 def _one_line_error(bench, capsys, args: list[str], match: str) -> None:
@@ -195,6 +204,8 @@ def test_bad_inputs_are_one_line_errors(ckpts, tmp_path, capsys):
     _one_line_error(bench, capsys, [*base, "--track", "circle", "--specialist", "=x"], "TRACK=CHECKPOINT")
     _one_line_error(bench, capsys, [*base, "--track", "circle", "--specialist", f"split_s={gen}"], "matches no")
     _one_line_error(bench, capsys, [*base, "--track", "circle", "--episodes", "0"], "episodes must be >= 1")
+    _one_line_error(bench, capsys, [*base, "--track", "circle", "--specialist", "circle=-1"], "must be > 0 s")
+    assert bench.parse_specialists(["circle=2.92", f"split_s={gen}"]) == {"circle": 2.92, "split_s": str(gen)}
     missing = tmp_path / "missing.pt"
     _one_line_error(bench, capsys, [*base, "--track", "circle", "--specialist", f"circle={missing}"], "not found")
     hover = tmp_path / "hover.pt"

@@ -252,7 +252,7 @@ def evaluate_tracks(
     device: str,
     episodes: int = 100,
     overrides: list[str] | None = None,
-    specialists: Mapping[str, str | Path] | None = None,
+    specialists: Mapping[str, str | Path | float] | None = None,
     episode_s: float | None = None,
 ) -> dict:
     """`evaluate(..., start='pose')` of a checkpoint on each track in turn (one batch per track),
@@ -260,7 +260,8 @@ def evaluate_tracks(
     same track under the same protocol and the ratio of the two.
 
     tracks: names, YAML paths or folders of YAML files (see `expand_tracks`). specialists: track
-    name (its `name:`, or the file's stem, or the spec as given) -> checkpoint. episode_s: sets
+    name (its `name:`, or the file's stem, or the spec as given) -> checkpoint, or a float: the
+    specialist's best lap in s as recorded earlier under the same protocol. episode_s: sets
     termination.episode_length_s (a split-S lap from the start pose takes longer than the default
     8 s episode). Every evaluation is cached by (checkpoint, track file), so a specialist is flown
     once per track. Returns {"rows": one dict per track, "summary": their means and the worst
@@ -282,7 +283,11 @@ def evaluate_tracks(
         raise ConfigError(f"specialist '{unmatched[0]}' matches no evaluated track (tracks: {known})")
     _race_checkpoint(checkpoint, "checkpoint")
     for ckpt in dict.fromkeys(specialists.values()):
-        _race_checkpoint(ckpt, "specialist")
+        if isinstance(ckpt, float):
+            if not ckpt > 0.0:
+                raise ConfigError(f"a specialist's recorded lap must be > 0 s, got {ckpt}")
+        else:
+            _race_checkpoint(ckpt, "specialist")
 
     extra = list(overrides or [])
     tail = [] if episode_s is None else [f"termination.episode_length_s={episode_s}"]
@@ -298,7 +303,10 @@ def evaluate_tracks(
     for spec, track in zip(specs, loaded, strict=True):
         ev = flown(checkpoint, spec)
         spec_ckpt = next((specialists[k] for k in (track.name, Path(spec).stem, spec) if k in specialists), None)
-        sp = flown(spec_ckpt, spec) if spec_ckpt is not None else None
+        if isinstance(spec_ckpt, float):  # a recorded best lap: no flight, no success rate or mean
+            sp = {"success_rate": None, "lap_time_best_s": spec_ckpt, "lap_time_mean_s": None}
+        else:
+            sp = flown(spec_ckpt, spec) if spec_ckpt is not None else None
         row = {
             "track": track.name,
             "file": spec,
