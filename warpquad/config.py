@@ -169,6 +169,13 @@ class RunnerConfig:
     much evidence as a large one (4,096 envs end ~250 episodes per iteration)."""
     stop_at_goal: bool = False
     """Stop training at the first iteration that meets every goal condition."""
+    actor_average_iterations: int = 0
+    """The policy a checkpoint flies is the uniform mean of the actor's weights after each of the
+    run's last this-many iterations (of max_iterations), not the last iterate
+    (warpquad/training/average.py); training itself is unchanged. 0: the last iterate."""
+
+    def __post_init__(self) -> None:
+        require(self.actor_average_iterations >= 0, "actor_average_iterations", "must be >= 0")
 
 
 @dataclass
@@ -234,6 +241,11 @@ class TaskConfig:
             d.teacher is None or steps % d.gradient_length == 0,
             "distillation.gradient_length",
             f"must divide num_learning_epochs x runner.num_steps_per_env ({steps}): no step left out",
+        )
+        require(
+            d.teacher is None or self.runner.actor_average_iterations == 0,
+            "runner.actor_average_iterations",
+            "averages PPO's actor; a distillation run (distillation.teacher) trains a student",
         )
         require(
             self.has_camera or self.policy.cnn == CnnConfig(),

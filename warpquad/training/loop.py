@@ -26,6 +26,7 @@ from warpquad.distributed import DistInfo
 from warpquad.env import WarpEnv
 from warpquad.schema import to_dict
 from warpquad.tasks import env_from_config
+from warpquad.training.average import COUNT_KEY, ActorAverage, flown_and_trained, for_training
 from warpquad.training.checkpoint import CONFIG_FILE, load_checkpoint, load_teacher, load_weights, save_atomic
 from warpquad.training.report import (
     describe_device,
@@ -142,6 +143,9 @@ class Trainer:
         if cfg.distillation.teacher is not None:
             teacher = load_teacher(self.alg, cfg.distillation.teacher, self.env)
             self.teacher_critic = teacher.get("critic_state_dict")
+        # The flown policy's running mean over the last iterations (runner.actor_average_iterations).
+        averaging = cfg.runner.actor_average_iterations > 0 and not isinstance(self.alg, Distill)
+        self.average = ActorAverage(self.alg.get_policy()) if averaging else None
         self.history: list[dict] = []
         self.iteration = 0  # completed iterations = index of the next one
         self.env_steps = 0  # every rank's envs
@@ -159,6 +163,8 @@ class Trainer:
             self.wall_s = float(ckpt.get("wall_s", 0.0))
             self.history = list(ckpt.get("history", []))
             self.goal = ckpt.get("goal")
+            if self.average is not None and ckpt.get(COUNT_KEY):
+                self.average.load(ckpt["actor_state_dict"], ckpt[COUNT_KEY])
             if isinstance(self.alg, Distill):  # its teacher mixture goes by rsl-rl's update count
                 self.alg.num_updates = self.iteration
             env_state = ckpt.get("env_state")
@@ -177,8 +183,9 @@ class Trainer:
         return self.cfg.runner.num_steps_per_env * self.env.num_envs * self.dist.world_size
 
     def _load(self, path: Path, optimizer: bool) -> dict:
+        """Resume (optimizer=True) continues the trained actor; a warm start takes the flown one."""
         ckpt = load_checkpoint(path)
-        load_weights(self.alg, ckpt, path, self.env, self.cfg.task, optimizer)
+        load_weights(self.alg, for_training(ckpt) if optimizer else ckpt, path, self.env, self.cfg.task, optimizer)
         return ckpt
 
     @staticmethod
@@ -262,6 +269,12 @@ class Trainer:
         self.history.append(metrics)
         return metrics
 
+    def _fold_average(self) -> None:
+        """After each of the run's last runner.actor_average_iterations, fold the actor into the mean."""
+        r = self.cfg.runner
+        if self.average is not None and self.iteration > r.max_iterations - r.actor_average_iterations:
+            self.average.update()
+
     def _action_std(self) -> float:
         """The policy's mean sampling std; NaN under distillation, whose rollouts do not sample."""
         if self.cfg.distillation.teacher is not None:
@@ -307,6 +320,7 @@ class Trainer:
                 collect_s = self.collect()
                 losses, update_s = self.update()
                 metrics = self._record(collect_s, update_s, losses)
+                self._fold_average()
                 self._log(metrics, last, time.perf_counter() - t_run, self.iteration - first)
                 if self._check_goal(metrics) and self.cfg.runner.stop_at_goal:
                     break
@@ -334,7 +348,7 @@ class Trainer:
         path = self.run_dir / (name or f"model_{last}.pt")
         if not self.dist.is_main:
             return path
-        state = self.alg.save()
+        state = flown_and_trained(self.alg.save(), self.average)
         if "student_state_dict" in state:  # Distillation: the student is the policy play.py flies
             state["actor_state_dict"] = state.pop("student_state_dict")
             if self.teacher_critic is not None:
