@@ -5,6 +5,9 @@ The reference is the mean of state dicts recorded after each iteration by the te
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -14,6 +17,7 @@ from warpquad.tasks import load_task_config
 from warpquad.training import Trainer, load_checkpoint
 from warpquad.training.average import COUNT_KEY, TRAINED_ACTOR_KEY, ActorAverage
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.max_iterations=4"]
 
 
@@ -79,6 +83,20 @@ def test_checkpoints_fly_the_average_and_resume_trains_the_iterate(tmp_path):
     it3 = _copy(t2.alg.get_policy().state_dict())
     want = {k: (trained[2][k] + it3[k]) / 2 if torch.is_floating_point(v) else v for k, v in it3.items()}
     _assert_state(resumed["actor_state_dict"], want)
+
+    # bench/average_checkpoints.py, after the fact: model_2 (the mean of one iterate: iteration 2)
+    # and the resumed model_3 (its own mean of iterations 2 and 3) -> (3 * it2 + it3) / 4.
+    spec = importlib.util.spec_from_file_location("average_checkpoints", ROOT / "bench" / "average_checkpoints.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = tmp_path / "mean.pt"
+    assert bench.main(["--out", str(out), str(run / "model_2.pt"), str(run / "model_3.pt")]) == 0
+    post = load_checkpoint(out)
+    want = {k: (3 * trained[2][k] + it3[k]) / 4 if torch.is_floating_point(v) else v for k, v in it3.items()}
+    _assert_state(post["actor_state_dict"], want)
+    _assert_state(post[TRAINED_ACTOR_KEY], it3)
+    assert COUNT_KEY not in post
+    assert bench.main(["--out", str(out), str(run / "model_3.pt")]) == 2  # one checkpoint: one-line error
 
 
 def test_bad_average_settings_are_one_line_errors():
