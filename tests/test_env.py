@@ -21,6 +21,38 @@ def _hover_action(env) -> float:
     return 2.0 * (1.0 - lo) / (hi - lo) - 1.0
 
 
+def _quat_mul(a: list[float], b: list[float]) -> list[float]:
+    """Hamilton product of w, x, y, z quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
+def test_tilt_penalty_is_blind_to_yaw():
+    """`reward.tilt` pays w sin(tilt / 2) for the angle between body z and world z: a pure yaw pays
+    nothing (where `orientation` pays sin(yaw / 2)), and a 0.6 rad roll pays the same under any yaw."""
+    env = warpquad.make_env("hover", num_envs=4, reward__tilt=-0.3, reward__orientation=0.0)
+    v = env.view
+    roll = [math.cos(0.3), math.sin(0.3), 0.0, 0.0]
+    yaws = [[math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)] for a in (2.5, 1.0, -2.0)]
+    quats = [yaws[0], roll, _quat_mul(yaws[1], roll), _quat_mul(roll, yaws[2])]
+    v.qpos[:] = torch.tensor([[0.0, 0.0, 1.0, *q] for q in quats])
+    v.qvel.zero_()
+    v.action.zero_()
+    v.potential[:] = -0.0  # at the target: no progress
+    v.episode_length[:] = 5
+    env.post_physics()
+    tilt = v.term_sum[:, 4].numpy()
+    np.testing.assert_allclose(tilt, [0.0, -0.3 * math.sin(0.3), -0.3 * math.sin(0.3), -0.3 * math.sin(0.3)], atol=1e-6)
+    np.testing.assert_allclose(v.reward.numpy(), tilt + 0.1, atol=1e-6)
+    assert not v.term_sum[:, 1].any(), "orientation is off"
+
+
 def test_hover_reward_hand_computed():
     """Three hand-built envs through the step's own post-physics kernel: progress + orientation +
     alive, a crash, and a non-finite state; per-term sums and episode statistics."""
@@ -48,9 +80,9 @@ def test_hover_reward_hand_computed():
     np.testing.assert_array_equal(v.done.numpy(), [0, 1, 1])
     np.testing.assert_array_equal(v.time_out.numpy(), [0, 0, 0])
     assert v.potential[0] == pytest.approx(-0.5) and v.episode_length[0] == 6
-    # Env 0's running per-term sums (hover: progress, orientation, crash, alive); envs 1 and 2
-    # were reset (their sums start again at 0).
-    np.testing.assert_allclose(v.term_sum[0].numpy(), [progress0, orientation0, 0.0, 0.1], atol=1e-6)
+    # Env 0's running per-term sums (hover: progress, orientation, crash, alive, tilt off); envs 1
+    # and 2 were reset (their sums start again at 0).
+    np.testing.assert_allclose(v.term_sum[0].numpy(), [progress0, orientation0, 0.0, 0.1, 0.0], atol=1e-6)
     assert not v.term_sum[1:].any()
     s = env.episode_stats()
     assert s["episodes"] == 2 and s["crash_rate"] == 1.0 and s["nan_resets"] == 1

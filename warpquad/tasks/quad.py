@@ -3,7 +3,9 @@ randomisation), the recipe's reward terms, the spawn tail, the 13-d state observ
 episode bookkeeping, as @wp.funcs, and `QuadEnv`, their base env.
 
 Reward terms (recipe): progress = potential(t) - potential(t-1) with potential = -|p - target|,
-orientation = w_orientation |q_xyz|, crash on a terminating crash, alive on every other step.
+orientation = w_orientation |q_xyz|, crash on a terminating crash, alive on every other step; and
+tilt = w_tilt |q_xy| = w_tilt sin(tilt / 2), the attitude's angle from level, blind to yaw (off in
+the recipe).
 A term is a field of the task's reward section: the field is its weight, `stats.reward_terms`
 numbers the section's fields (`QuadTerm` here, `RaceTerm` for race), the kernels read the weight
 as `QuadParams.reward[term]`, and `pay` sums the term per episode for `Episode_Reward/<term>`,
@@ -56,10 +58,14 @@ class RewardConfig:
     """Reward on a terminating crash."""
     alive: float = 0.1
     """Reward on every non-terminal step."""
+    tilt: float = 0.0
+    """Weight of |q_xy| = sin(tilt / 2), the tilt of the body z axis from world z: unlike
+    `orientation`, blind to yaw (a heading means nothing on tracks of random heading). Off in the
+    recipe; use a negative weight."""
 
 
 QuadTerm = reward_terms("QuadTerm", RewardConfig)
-"""PROGRESS, ORIENTATION, CRASH, ALIVE: the terms the shared functions below pay."""
+"""PROGRESS, ORIENTATION, CRASH, ALIVE, TILT: the terms the shared functions below pay."""
 
 
 QUAD_STATE_SLOTS = (
@@ -127,13 +133,16 @@ def shaping_reward(
     env: EnvBuffers,
     qb: QuadBuffers,
 ) -> float:
-    """Progress toward `target` (the potential advances) plus the orientation penalty."""
+    """Progress toward `target` (the potential advances) plus the orientation and tilt penalties."""
     phi = potential(pos, target)
     progress = phi - qb.potential[worldid]
     qb.potential[worldid] = phi
-    q_xyz = wp.vec3(env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6])
-    return pay(env, worldid, QuadTerm.PROGRESS, p.reward[QuadTerm.PROGRESS] * progress) + pay(
-        env, worldid, QuadTerm.ORIENTATION, p.reward[QuadTerm.ORIENTATION] * wp.length(q_xyz)
+    qx, qy, qz = env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6]
+    # |q_xy| is yaw-free: for q = yaw * tilt about a horizontal axis, q_x^2 + q_y^2 = sin^2(tilt / 2).
+    return (
+        pay(env, worldid, QuadTerm.PROGRESS, p.reward[QuadTerm.PROGRESS] * progress)
+        + pay(env, worldid, QuadTerm.ORIENTATION, p.reward[QuadTerm.ORIENTATION] * wp.length(wp.vec3(qx, qy, qz)))
+        + pay(env, worldid, QuadTerm.TILT, p.reward[QuadTerm.TILT] * wp.sqrt(qx * qx + qy * qy))
     )
 
 
