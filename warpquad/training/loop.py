@@ -163,12 +163,12 @@ class Trainer:
             self.wall_s = float(ckpt.get("wall_s", 0.0))
             self.history = list(ckpt.get("history", []))
             self.goal = ckpt.get("goal")
-            r = cfg.runner
             # The saved mean continues only if all its iterates lie in this run's last
             # actor_average_iterations; a resume to a larger max_iterations restarts it there.
-            if self.average is not None and ckpt.get(COUNT_KEY):
-                if self.iteration - int(ckpt[COUNT_KEY]) >= r.max_iterations - r.actor_average_iterations:
-                    self.average.load(ckpt["actor_state_dict"], ckpt[COUNT_KEY])
+            first_averaged = cfg.runner.max_iterations - cfg.runner.actor_average_iterations
+            count = int(ckpt.get(COUNT_KEY) or 0)
+            if self.average is not None and count and self.iteration - count >= first_averaged:
+                self.average.load(ckpt["actor_state_dict"], ckpt[COUNT_KEY])
             if isinstance(self.alg, Distill):  # its teacher mixture goes by rsl-rl's update count
                 self.alg.num_updates = self.iteration
             env_state = ckpt.get("env_state")
