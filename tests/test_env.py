@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -22,15 +23,10 @@ def _hover_action(env) -> float:
 
 
 def _quat_mul(a: list[float], b: list[float]) -> list[float]:
-    """Hamilton product of w, x, y, z quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return [
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ]
+    """MuJoCo's product of w, x, y, z quaternions (an independent reference for the kernel's frame)."""
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    return out.tolist()
 
 
 def test_tilt_penalty_is_blind_to_yaw():

@@ -168,7 +168,7 @@ class Trainer:
             first_averaged = cfg.runner.max_iterations - cfg.runner.actor_average_iterations
             count = int(ckpt.get(COUNT_KEY) or 0)
             if self.average is not None and count and self.iteration - count >= first_averaged:
-                self.average.load(ckpt["actor_state_dict"], ckpt[COUNT_KEY])
+                self.average.load(ckpt["actor_state_dict"], count)
             if isinstance(self.alg, Distill):  # its teacher mixture goes by rsl-rl's update count
                 self.alg.num_updates = self.iteration
             env_state = ckpt.get("env_state")
