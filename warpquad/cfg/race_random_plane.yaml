@@ -33,6 +33,13 @@ race:
        start_distance_max: 8.0, start_bearing_deg: 45.0}
     # 40 m courses, 1.0-1.5 m gates, climbs and dives to a gate just off the floor.
     - {preset: course40, num_tracks: 256, seed: 80000, loop: false}
+reward:
+  # No orientation penalty and twice race_random's crash penalty (as the racer's): the recipe's
+  # -0.2 |q_xyz| charges every bank and heading, so laps were 1.47-1.54x the specialists' (seeds
+  # 0-2); without it and with crash -10 they are 1.15-1.18x and the rooms hold 83% on every seed
+  # (BENCHMARKS.md, issue 25).
+  orientation: 0.0
+  crash: -10.0
 termination:
   # 12 s, not 8: a split_s-scale lap (39-68 m) hardly fits 8 s, so level 6's training success stayed
   # near 0 and the progress curriculum starved it (0.23 at the end against 0.56-0.81 with 12 s).
