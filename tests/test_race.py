@@ -230,6 +230,49 @@ def test_body_rate_penalty_is_the_weighted_rate_norm():
     np.testing.assert_allclose(rewards[1] - rewards[0], -0.1 * rates[1], atol=1e-5)
 
 
+def test_gate_axis_penalty_against_a_numpy_rederivation():
+    """reward.gate_axis pays w f^2 (1 - exp(-d_n^2 / 2v)) of the post-step position in the target
+    gate's frame (from MuJoCo's mju_quat2Mat of the track's quaternion): 0 on the axis and beyond
+    race.gate_axis_range from the plane, the same on both sides of the plane."""
+    import mujoco
+
+    # Target gate 0 of the circle (1 m opening); drones at points given in the gate's frame.
+    local = np.array(
+        [[-1.0, 0.3, 0.1], [-0.5, 0.0, 0.0], [-2.0, -0.6, 0.3], [-3.5, 0.5, 0.0], [1.0, 0.4, 0.0], [-0.3, 0.45, -0.2]]
+    )
+    gate = load_track("circle").gates[0]
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array(gate.quat, dtype=np.float64))
+    rot = rot.reshape(3, 3)  # columns: the gate's axes in the world
+    n = 12
+    start = np.array(gate.position) + local[np.arange(n) % len(local)] @ rot.T
+    w, reach = -0.3, 2.5
+    rewards, after = [], []
+    for weight in (0.0, w):
+        env = warpquad.make_env(
+            "race_circle_plane", num_envs=n, device="cpu", reward__gate_axis=weight, race__gate_axis_range=reach
+        )
+        env.reset()
+        env.view.qpos[:] = torch.tensor(np.concatenate([start, np.tile(LEVEL, (n, 1))], axis=1), dtype=torch.float32)
+        env.view.qvel.zero_()
+        env.view.prev_pos[:] = torch.tensor(start, dtype=torch.float32)
+        env.view.potential[:] = -torch.tensor(np.linalg.norm(start - np.array(gate.position), axis=1))
+        env.target_gate[:] = 0
+        _, r, dones, _ = env.step(torch.zeros(n, 4))
+        assert not dones.any()
+        rewards.append(r.numpy().copy())
+        after.append(env.view.qpos[:, :3].numpy().astype(np.float64))
+        assert "Episode_Reward/gate_axis" in {m.key for m in env.metrics}
+    np.testing.assert_allclose(after[0], after[1], atol=1e-6)
+    x = (after[1] - np.array(gate.position)) @ rot  # gate-frame coordinates
+    f = np.maximum(1.0 - np.abs(x[:, 0]) / reach, 0.0)
+    v = np.maximum((1.0 - f) * 1.0 / 6.0, 0.05)
+    expected = w * f**2 * (1.0 - np.exp(-0.5 * (x[:, 1] ** 2 + x[:, 2] ** 2) / v))
+    np.testing.assert_allclose(rewards[1] - rewards[0], expected, atol=2e-6)
+    assert abs(expected[3]) < 1e-9 and abs(expected[1]) < 1e-4  # beyond reach, on the axis
+    assert expected[5] < expected[0] < expected[2] < -1e-3  # off the axis near the plane costs most
+
+
 def _accelerometer_env(**kw):
     return warpquad.make_env(
         "race_circle", num_envs=32, device="cpu", race__obs_acceleration=True, race__obs_last_action=True, **kw

@@ -4,7 +4,8 @@ resets and the gate observation.
 Reward: the quadcopter terms of `quad.py` toward the target gate, plus `gate_bonus` on a pass
 without a crash. On a pass the target advances (looping), the potential is re-based on the new
 target so that the progress term has no jump; `body_rate` weighs |omega| every step (Swift's
-penalty, off by default). The observation (written after the reward in
+penalty, off by default) and `gate_axis` the distance from the target gate's axis near its plane
+(off by default). The observation (written after the reward in
 the same kernel) shows the new gate in that step.
 
 Gate rule (`race.gate_mode`):

@@ -111,10 +111,17 @@ class RaceRewardConfig(RewardConfig):
     body_rate: float = 0.0
     """Weight of |omega| (rad/s), the body-rate norm, every step (Swift's reward penalises it;
     off in the recipe's tasks). Use a negative weight."""
+    gate_axis: float = 0.0
+    """Weight of the gate-axis penalty f^2 (1 - exp(-d_n^2 / 2v)) every step, the safety reward of
+    Song et al. (2023) for oriented gates: d_n is the distance from the target gate's axis (its
+    normal through the centre), f = max(1 - d_p / race.gate_axis_range, 0) grows as d_p, the
+    distance from the gate's plane, shrinks, and v = max((1 - f) w / 6, 0.05) m^2 narrows with it (w:
+    the opening's width). Near the plane and off the axis costs most, so the policy lines up with a
+    turned gate before it reaches the gate instead of cutting into its frame. Use a negative weight."""
 
 
 RaceTerm = reward_terms("RaceTerm", RaceRewardConfig)
-"""The quadcopter terms (`QuadTerm`'s numbers), then GATE_BONUS and BODY_RATE."""
+"""The quadcopter terms (`QuadTerm`'s numbers), then GATE_BONUS, BODY_RATE and GATE_AXIS."""
 
 
 @dataclass
@@ -145,6 +152,8 @@ class RaceConfig:
     """'sphere' gates: a gate is passed when the drone comes within this distance of its centre (m)."""
     gate_border: float = 0.1
     """'plane' gates: width of the frame around each opening (m); a crossing there is a crash."""
+    gate_axis_range: float = 3.0
+    """Distance from the target gate's plane (m) within which reward.gate_axis charges."""
     gate_pos_noise: float = 0.0
     """Per-episode gate displacement, uniform per axis in +- this (m), drawn per env and gate at
     every reset; reward, gate test and observation all see the displaced gates. 0: fixed gates."""
@@ -206,6 +215,7 @@ class RaceConfig:
             require(getattr(self, name) >= 0, f"{name}", "must be >= 0")
         require(self.spawn_max_ang_vel >= 0, "spawn_max_ang_vel", "must be >= 0")
         require(self.gate_border >= 0, "gate_border", "must be >= 0")
+        require(self.gate_axis_range > 0, "gate_axis_range", "must be > 0")
         require(self.gate_pos_noise >= 0, "gate_pos_noise", "must be >= 0")
 
     @property

@@ -5,7 +5,7 @@ import warp as wp
 
 from warpquad.curriculum import record_level
 from warpquad.env import CRASHED, FINISHED, NON_FINITE, TIME_OUT, EnvBuffers, state_is_finite
-from warpquad.gates import GATE_CRASH, GATE_PASS, gate_position, segment_gate_event
+from warpquad.gates import GATE_CRASH, GATE_PASS, gate_position, segment_gate_event, to_gate_frame
 from warpquad.math import in_box, potential
 from warpquad.stats import Stat, record_lap
 from warpquad.tasks.quad import (
@@ -28,6 +28,17 @@ wp.set_module_options({"enable_backward": False})
 def race_gate(worldid: int, r: RaceParams, rb: RaceBuffers, track: int, gate: int) -> wp.vec3:
     """Env `worldid`'s gate `gate` of `track` (displaced by its offset when gate_pos_noise > 0)."""
     return gate_position(r.gates, rb.gate_offset, worldid, track, gate)
+
+
+@wp.func
+def gate_axis_penalty(pos: wp.vec3, centre: wp.vec3, world_to_gate: wp.mat33, width: float, reach: float) -> float:
+    """f^2 (1 - exp(-d_n^2 / 2v)) of `reward.gate_axis`: d_n off the gate's axis, f from the distance
+    to its plane (1 on the plane, 0 from `reach` on), v = max((1 - f) width / 6, 0.05)."""
+    local = to_gate_frame(pos, centre, world_to_gate)
+    f = wp.max(1.0 - wp.abs(local[0]) / reach, 0.0)
+    v = wp.max((1.0 - f) * width / 6.0, 0.05)
+    off_axis = local[1] * local[1] + local[2] * local[2]
+    return f * f * (1.0 - wp.exp(-0.5 * off_axis / v))
 
 
 @wp.func
@@ -59,6 +70,11 @@ def race_reward(
         if w_body_rate != 0.0:
             rates = wp.vec3(env.qvel[worldid, 3], env.qvel[worldid, 4], env.qvel[worldid, 5])
             reward += pay(env, worldid, RaceTerm.BODY_RATE, w_body_rate * wp.length(rates))
+        w_gate_axis = p.reward[RaceTerm.GATE_AXIS]
+        if w_gate_axis != 0.0:
+            width = 2.0 * r.gates.half_size[track, target][0]
+            axis = gate_axis_penalty(pos, gate, r.gates.world_to_gate[track, target], width, r.gate_axis_range)
+            reward += pay(env, worldid, RaceTerm.GATE_AXIS, w_gate_axis * axis)
         dist = wp.length(pos - gate)
         crashed = not in_box(pos, r.gates.world_low[track], r.gates.world_high[track])
         through = dist < r.gate_radius
