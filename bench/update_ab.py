@@ -39,7 +39,7 @@ def main() -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--warmup", type=int, default=2)
-    p.add_argument("--compare", choices=["lean", "fused_adam", "threads", "channels_last"], default="lean")
+    p.add_argument("--compare", choices=["lean", "fused_adam", "threads", "channels_last", "compile"], default="lean")
     args = p.parse_args()
 
     extra = ["ppo.lean_update=true"] if args.compare == "lean" else []
@@ -57,6 +57,12 @@ def main() -> None:
     if args.compare == "lean":
         assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
         variants = {"rsl_rl": (lambda: None, lambda: PPO.update(alg)), "lean": (lambda: None, alg.update)}
+    elif args.compare == "compile":
+        assert alg._lean(), f"{args.task}: this config takes rsl-rl's update (a CNN, RNN, RND or symmetry)"
+        variants = {
+            "eager": (lambda: alg.set_compile_loss(False), alg.update),
+            "compiled": (lambda: alg.set_compile_loss(True), alg.update),
+        }
     elif args.compare == "fused_adam":
         assert torch.device(tr.device).type == "cpu", "--compare fused_adam: the CPU only"
         variants = {"adam": (lambda: adam_kernel(False), alg.update), "fused": (lambda: adam_kernel(True), alg.update)}
@@ -85,6 +91,12 @@ def main() -> None:
     first, second = names
     for _ in range(args.warmup):
         tr.collect()
+        if args.compare == "compile":  # compile in the warm-up, not in a timed round
+            t0 = time.perf_counter()
+            variants["compiled"][0]()
+            tr.update()
+            print(f"  a compiled update in the warm-up: {time.perf_counter() - t0:.1f} s")
+            continue
         tr.update()
 
     times: dict[str, list[float]] = {n: [] for n in names}
@@ -123,7 +135,14 @@ def main() -> None:
         f"{args.task} ({tr.device}, {cfg.num_envs} envs, {cfg.ppo.num_learning_epochs} epochs x "
         f"{cfg.ppo.num_mini_batches} minibatches of {n // cfg.ppo.num_mini_batches}), medians of {args.rounds}:"
     )
-    label = {"rsl_rl": "rsl-rl PPO.update", "lean": "LeanPPO.update", "adam": "Adam", "fused": "fused Adam"}
+    label = {
+        "rsl_rl": "rsl-rl PPO.update",
+        "lean": "LeanPPO.update",
+        "adam": "Adam",
+        "fused": "fused Adam",
+        "eager": "LeanPPO.update",
+        "compiled": "LeanPPO.update, loss compiled",
+    }
     first_label, second_label = label.get(first, first), label.get(second, second)
     print(f"  {first_label} {ref:.3f} s   {second_label} {new:.3f} s   ratio {ref / new:.2f}x")
     print("  all: " + ", ".join(f"{n} {[round(t, 3) for t in times[n]]}" for n in names))

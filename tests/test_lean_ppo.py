@@ -11,7 +11,7 @@ from torch.distributions import Beta, Normal, kl_divergence
 
 from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
-from warpquad.training.ppo import LeanPPO, beta_old_terms, beta_terms, gaussian_terms
+from warpquad.training.ppo import LeanPPO, beta_old_terms, beta_terms, digamma_ge1, gaussian_terms, lgamma_ge1
 
 TINY = ["num_envs=32", "runner.num_steps_per_env=8", "ppo.lean_update=true"]
 
@@ -43,6 +43,8 @@ def _restore(alg: PPO, state: dict, steps: int) -> None:
         # Beta, at a fixed step: at the first minibatch old and new policy are equal, and whether the
         # adaptive rule grows the step (KL > 0) is decided by rounding, differently in each code
         ("race_circle", ["ppo.schedule=fixed"]),
+        # the same loss through torch.compile (inductor's fused kernels, compiled here once)
+        ("race_circle", ["ppo.schedule=fixed", "ppo.compile_loss=true"]),
     ],
 )
 def test_lean_update_equals_rsl_rl_update(tmp_path, task, extra):
@@ -54,6 +56,7 @@ def test_lean_update_equals_rsl_rl_update(tmp_path, task, extra):
     tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
     alg = tr.alg
     assert isinstance(alg, LeanPPO) and alg._lean()
+    assert alg.compile_loss == cfg.ppo.compile_loss
     tr.collect()
     steps, start = alg.storage.step, _state(alg)
     results = []
@@ -87,11 +90,14 @@ def test_closed_form_terms_match_torch_distributions():
     a0, b0 = (torch.nn.functional.softplus(old_raw) + 1.0).unbind(-2)
     x = torch.rand(64, 4, generator=g) * 0.98 + 0.01
     actions = x * 2.0 - 1.0  # on (-1, 1)
-    log_prob, entropy, kl = beta_terms(raw, actions, beta_old_terms(a0, b0), 2.0, -1.0)
     ref = Beta(alpha, beta)
-    torch.testing.assert_close(log_prob, (ref.log_prob(x) - torch.log(torch.tensor(2.0))).sum(-1))
-    torch.testing.assert_close(entropy, ref.entropy().sum(-1))
-    torch.testing.assert_close(kl, kl_divergence(Beta(a0, b0), ref).sum(-1), rtol=1e-4, atol=1e-5)
+    for series in (False, True):  # torch's lgamma / digamma, and the series of the compiled loss
+        log_prob, entropy, kl = beta_terms(raw, actions, beta_old_terms(a0, b0), 2.0, -1.0, series)
+        torch.testing.assert_close(log_prob, (ref.log_prob(x) - torch.log(torch.tensor(2.0))).sum(-1))
+        # the series' entropy sums float32 terms of ~50 that cancel: 1.2e-5 from float64's, torch's 3.7e-6
+        torch.testing.assert_close(entropy, ref.entropy().sum(-1), **({"rtol": 1e-5, "atol": 5e-5} if series else {}))
+        kl_ref = kl_divergence(Beta(a0, b0), ref).sum(-1)
+        torch.testing.assert_close(kl, kl_ref, rtol=1e-4, atol=5e-5 if series else 1e-5)
 
     mean, old_mean = torch.randn(64, 4, generator=g), torch.randn(64, 4, generator=g)
     std, old_std = torch.rand(4, generator=g) + 0.2, torch.rand(64, 4, generator=g) + 0.2
@@ -100,3 +106,23 @@ def test_closed_form_terms_match_torch_distributions():
     torch.testing.assert_close(log_prob, ref.log_prob(actions).sum(-1))
     torch.testing.assert_close(entropy, ref.entropy().sum(-1))
     torch.testing.assert_close(kl, kl_divergence(Normal(old_mean, old_std), ref).sum(-1))
+
+
+def test_series_gamma_functions_match_torch():
+    """lgamma_ge1 / digamma_ge1 and their autograd derivatives (digamma, trigamma) against torch's
+    special functions in float64, over the Beta head's range x >= 1 up to 1e6."""
+    x = torch.cat(
+        [torch.linspace(1.0, 20.0, 20001, dtype=torch.float64), torch.logspace(1.3, 6.0, 500, dtype=torch.float64)]
+    )
+    x.requires_grad_(True)
+    lg, dg = lgamma_ge1(x), digamma_ge1(x)
+    ref = torch.lgamma(x.detach())
+    assert float(((lg.detach() - ref).abs() / ref.abs().clamp(min=1.0)).max()) < 1e-8
+    assert float((dg.detach() - torch.digamma(x.detach())).abs().max()) < 1e-8
+    (d_lg,) = torch.autograd.grad(lg.sum(), x)
+    (d_dg,) = torch.autograd.grad(dg.sum(), x)
+    assert float((d_lg - torch.digamma(x.detach())).abs().max()) < 1e-8
+    assert float((d_dg - torch.polygamma(1, x.detach())).abs().max()) < 1e-8
+    # float32 at the largest parameter values: finite, as torch's
+    big = torch.tensor([1.0e6, 1.0e9], dtype=torch.float32)
+    assert torch.isfinite(lgamma_ge1(big)).all() and torch.isfinite(digamma_ge1(big)).all()

@@ -95,6 +95,12 @@ class PPOConfig:
     lean_update: bool = False
     """rsl-rl's losses with less work per minibatch (`warpquad.training.ppo.LeanPPO`): observations
     normalised once, no discarded action sample, closed-form distribution terms."""
+    compile_loss: bool = False
+    """With lean_update: each minibatch's loss and its backward through `torch.compile` (inductor),
+    compiled on the first update (~30 s on 2 CPU cores, cached on disk after), so for long runs."""
+
+    def __post_init__(self) -> None:
+        require(self.lean_update or not self.compile_loss, "compile_loss", "needs lean_update: true")
 
 
 @dataclass

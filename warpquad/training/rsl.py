@@ -171,6 +171,7 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "entropy_coef": p.entropy_coef,
             "max_grad_norm": p.max_grad_norm,
             "use_clipped_value_loss": p.use_clipped_value_loss,
+            **({"compile_loss": p.compile_loss} if p.lean_update else {}),
         },
         "actor": _actor_cfg(cfg),
         "critic": _critic_cfg(cfg),
