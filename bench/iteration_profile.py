@@ -77,8 +77,14 @@ def update_flop(tr: Trainer) -> int:
     from torch.utils.flop_counter import FlopCounterMode
 
     tr.collect()
+    # A compiled loss runs the same matmuls; the counter sees them in the eager one only.
+    compiled = getattr(tr.alg, "compile_loss", False)
+    if compiled:
+        tr.alg.set_compile_loss(False)
     with FlopCounterMode(display=False) as counter:
         tr.update()
+    if compiled:
+        tr.alg.set_compile_loss(True)
     return int(counter.get_total_flops())
 
 

@@ -1,10 +1,13 @@
 # race_splits_plane flown from pixels (issue 24): race_circle_camera's camera, IMU and actor on
-# the split-S track, with race_splits_plane's reward and iteration count.
+# the split-S track, with race_splits_plane's reward.
 base: race_splits_plane
 devices:
-  cpu: {num_envs: 1024}        # as race_circle_camera (not trained yet)
+  # as race_circle_camera (not trained yet); a CNN actor takes rsl-rl's update, so no compiled loss
+  cpu: {num_envs: 1024, ppo.compile_loss: false}
 race:
   obs_acceleration: true
   obs_last_action: true
 camera:
   enabled: true
+runner:
+  max_iterations: 600          # the state policy's count before its compiled loss made 500 enough

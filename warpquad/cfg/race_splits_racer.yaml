@@ -6,6 +6,8 @@
 # attitude penalty is off: a racer has to bank and yaw round the course. Seed 0's final
 # checkpoint laps in 5.20-5.22 s (5.42 s from the start pose, 100/100 perturbed starts; BENCHMARKS.md).
 base: race_splits_plane
+devices:
+  cpu: {ppo.compile_loss: false}   # its runs were measured with the eager loss; compiling not measured here
 vehicle: racer5
 termination:
   episode_length_s: 10.0       # 500 steps
