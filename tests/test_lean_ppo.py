@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 
 import pytest
 import torch
@@ -126,3 +127,24 @@ def test_series_gamma_functions_match_torch():
     # float32 at the largest parameter values: finite, as torch's
     big = torch.tensor([1.0e6, 1.0e9], dtype=torch.float32)
     assert torch.isfinite(lgamma_ge1(big)).all() and torch.isfinite(digamma_ge1(big)).all()
+
+
+def test_compile_failure_falls_back_to_the_eager_loss(tmp_path, monkeypatch, capsys):
+    """Where torch.compile cannot build the loss (no C++ compiler for inductor, say), the update
+    says so in one line and goes on with the eager loss, and stays eager after."""
+    import warpquad.training.ppo as ppo
+
+    def broken(*args):
+        raise RuntimeError("InductorError: no working C++ compiler found\nmore detail")
+
+    monkeypatch.setattr(ppo, "compiled_minibatch_loss", lambda: broken)
+    cfg = load_task_config("race_circle", [*TINY, "ppo.compile_loss=true"])
+    tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    alg = tr.alg
+    assert alg.compile_loss and alg._loss_fn is broken
+    tr.collect()
+    losses = alg.update()
+    assert all(math.isfinite(v) for v in losses.values())
+    out = capsys.readouterr().out
+    assert out.count("warning: ppo.compile_loss: torch.compile failed (RuntimeError: InductorError") == 1
+    assert not alg.compile_loss and alg._loss_fn is ppo.minibatch_loss

@@ -196,6 +196,22 @@ class LeanPPO(PPO):
         """Compiled (with the series lgamma / digamma) or eager minibatch loss from the next update."""
         self.compile_loss = on
         self._loss_fn = compiled_minibatch_loss() if on else minibatch_loss
+        self._compiled_once = False
+
+    def _minibatch_loss(self, *args: object) -> tuple[torch.Tensor, ...]:
+        """The minibatch loss; if compiling it fails (no C++ compiler for inductor, a platform it
+        does not support), one line says so and the run goes on with the eager loss."""
+        if not self.compile_loss or self._compiled_once:
+            return self._loss_fn(*args)
+        try:
+            out = self._loss_fn(*args)
+        except Exception as e:  # the eager call below raises any bug of the loss itself
+            reason = (str(e).strip().splitlines() or [""])[0][:200]
+            print(f"warning: ppo.compile_loss: torch.compile failed ({type(e).__name__}: {reason}); eager loss instead")
+            self.set_compile_loss(False)
+            return self._loss_fn(*args)
+        self._compiled_once = True
+        return out
 
     def _lean(self) -> bool:
         actor, critic = self._raw_actor, self._raw_critic
@@ -247,7 +263,7 @@ class LeanPPO(PPO):
             for i in range(self.num_mini_batches):
                 idx = slice(i * n // self.num_mini_batches, (i + 1) * n // self.num_mini_batches)
                 std = None if beta else gaussian_std(dist)
-                loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._loss_fn(
+                loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
                     actor.mlp, critic.mlp, actor_in[idx], critic_in[idx], actions[idx],
                     tuple(t[idx] for t in old), std, advantages_all[idx], old_log_prob[idx],
                     old_values[idx], returns[idx], self._hyper,
