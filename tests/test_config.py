@@ -92,6 +92,20 @@ def test_a_schema_check_names_the_key_where_the_file_sets_it(override, key):
         load_task_config("race_circle", [override])
 
 
+@pytest.mark.parametrize(
+    ("task", "why"),
+    [
+        ("hover", "needs lean_update"),  # hover trains with rsl-rl's update
+        ("race_circle_camera", "CNN actor"),  # a CNN actor takes rsl-rl's update
+    ],
+)
+def test_a_compiled_loss_where_nothing_would_compile_it_is_an_error(task, why):
+    """ppo.compile_loss compiles LeanPPO's MLP loss: set where that loss is not trained, it is an
+    error naming the key, not a silent no-op."""
+    with pytest.raises(ConfigError, match=f"'ppo.compile_loss'.*{why}"):
+        load_task_config(task, ["ppo.compile_loss=true"])
+
+
 def _run(code: str, **env: str) -> subprocess.CompletedProcess:
     environ = {k: v for k, v in os.environ.items() if k != "WARPQUAD_VERBOSE"} | env
     return subprocess.run(

@@ -258,6 +258,11 @@ class TaskConfig:
             "policy.cnn",
             "is read only by a task with a camera (camera.enabled)",
         )
+        require(
+            not (self.ppo.compile_loss and (self.has_camera or d.teacher is not None)),
+            "ppo.compile_loss",
+            "compiles LeanPPO's MLP loss; a camera task's CNN actor and a distillation run do not train with it",
+        )
 
     @property
     def has_camera(self) -> bool:
