@@ -36,9 +36,11 @@ from torch.nn import functional as F
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
-def _log_beta_fn(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+def _log_beta_fn(
+    alpha: torch.Tensor, beta: torch.Tensor, lgamma: Callable[[torch.Tensor], torch.Tensor] = torch.lgamma
+) -> torch.Tensor:
     """log B(alpha, beta)."""
-    return torch.lgamma(alpha) + torch.lgamma(beta) - torch.lgamma(alpha + beta)
+    return lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)
 
 
 # lgamma and digamma for x >= 1 (rsl-rl's Beta parameters are softplus + 1) in plain arithmetic and
@@ -86,7 +88,7 @@ def beta_terms(
     lgamma, digamma = (lgamma_ge1, digamma_ge1) if series else (torch.lgamma, torch.digamma)
     alpha = F.softplus(raw[..., 0, :]) + 1.0
     beta = F.softplus(raw[..., 1, :]) + 1.0
-    log_b = lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)
+    log_b = _log_beta_fn(alpha, beta, lgamma)
     x = ((actions - offset) / scale).clamp(1e-6, 1.0 - 1e-6)
     log_prob = ((alpha - 1.0) * torch.log(x) + (beta - 1.0) * torch.log1p(-x) - log_b).sum(-1) - x.shape[-1] * math.log(
         scale
@@ -230,13 +232,14 @@ class LeanPPO(PPO):
             return super().update()
         actor, critic, st = self._raw_actor, self._raw_critic, self.storage
         dist = actor.distribution
+        beta = isinstance(dist, BetaDistribution)
         n = st.num_envs * st.num_transitions_per_env
         indices = torch.randperm(n, requires_grad=False, device=self.device)  # as the storage's generator
         obs = st.observations.flatten(0, 1)
         with torch.no_grad():
             actor_in, critic_in = actor.get_latent(obs), critic.get_latent(obs)  # once, not per minibatch
             old_params = tuple(p.flatten(0, 1) for p in st.distribution_params)
-            old = beta_old_terms(*old_params) if isinstance(dist, BetaDistribution) else old_params
+            old = beta_old_terms(*old_params) if beta else old_params
             # Every epoch draws its minibatches from the same permutation: gather each tensor in
             # that order once, and a minibatch is a contiguous slice (no gather per minibatch).
             actor_in, critic_in = actor_in[indices], critic_in[indices]
@@ -248,8 +251,7 @@ class LeanPPO(PPO):
         advantages_all = st.advantages.flatten(0, 1).squeeze(-1)[indices]
         sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
 
-        beta = isinstance(dist, BetaDistribution)
-        self._hyper = LossHyper(
+        hyper = LossHyper(
             float(self.clip_param),
             float(self.value_loss_coef),
             float(self.entropy_coef),
@@ -266,7 +268,7 @@ class LeanPPO(PPO):
                 loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
                     actor.mlp, critic.mlp, actor_in[idx], critic_in[idx], actions[idx],
                     tuple(t[idx] for t in old), std, advantages_all[idx], old_log_prob[idx],
-                    old_values[idx], returns[idx], self._hyper,
+                    old_values[idx], returns[idx], hyper,
                 )  # fmt: skip
                 if self.desired_kl is not None and self.schedule == "adaptive":
                     self._adapt_learning_rate(kl_mean)
