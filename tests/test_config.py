@@ -92,6 +92,27 @@ def test_a_schema_check_names_the_key_where_the_file_sets_it(override, key):
         load_task_config("race_circle", [override])
 
 
+def test_an_override_steps_into_a_list_by_index():
+    """`race.generator.1.num_tracks` sets the second generator level's and nothing else; an index
+    past the list's end or a name where a list is are one-line errors naming the override."""
+    base = to_dict(load_task_config("race_random"))
+    overrides = ["race.generator.1.num_tracks=64", "race.generator.2.gate_size.0=1.2"]
+    cfg = to_dict(load_task_config("race_random", overrides))
+    assert cfg["race"]["generator"][1]["num_tracks"] == 64
+    assert cfg["race"]["generator"][2]["gate_size"] == [1.2, 1.5]
+    cfg["race"]["generator"][1]["num_tracks"] = base["race"]["generator"][1]["num_tracks"]
+    cfg["race"]["generator"][2]["gate_size"] = base["race"]["generator"][2]["gate_size"]
+    assert cfg == base
+    for bad, why in [
+        ("race.generator.4.seed=1", "'4' is not an index of a 4-item list"),
+        ("race.generator.first.seed=1", "'first' is not an index"),
+        ("race.generator.0.seed.x=1", "'seed' is not a section"),
+    ]:
+        with pytest.raises(ConfigError, match=why) as e:
+            load_task_config("race_random", [bad])
+        assert bad.split("=")[0] in str(e.value) and "\n" not in str(e.value)
+
+
 @pytest.mark.parametrize(
     ("task", "why"),
     [

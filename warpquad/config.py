@@ -286,19 +286,32 @@ def config_from_dict(data: dict, schemas: dict[str, type[TaskConfig]]) -> TaskCo
     return from_dict(schemas[task], data, task=task)
 
 
+def _list_index(node: list, k: str, path: str) -> int:
+    """`k` as an index into the list `node` (`race.generator.1.num_tracks`: the second level)."""
+    if not k.isdigit() or int(k) >= len(node):
+        raise ConfigError(f"override '{path}': '{k}' is not an index of a {len(node)}-item list")
+    return int(k)
+
+
 def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
-    """Apply `a.b=c` overrides (values parsed as YAML) to a raw config mapping in place."""
+    """Apply `a.b=c` overrides (values parsed as YAML) to a raw config mapping in place. A number
+    steps into a list: `race.generator.0.num_tracks=512` sets the first level's."""
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"override '{item}' must look like key=value")
         path, raw = item.split("=", 1)
-        keys = path.strip().split(".")
-        node = data
+        path = path.strip()
+        keys = path.split(".")
+        node: Any = data
         for k in keys[:-1]:
-            node = node.setdefault(k, {})
-            if not isinstance(node, dict):
+            if isinstance(node, list):
+                node = node[_list_index(node, k, path)]
+            else:
+                node = node.setdefault(k, {})
+            if not isinstance(node, dict | list):
                 raise ConfigError(f"override '{path}': '{k}' is not a section")
-        node[keys[-1]] = yaml.safe_load(raw)
+        last = keys[-1]
+        node[_list_index(node, last, path) if isinstance(node, list) else last] = yaml.safe_load(raw)
     return data
 
 
