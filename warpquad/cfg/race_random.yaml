@@ -13,7 +13,12 @@
 # sphere gate rule and race_splits' reward.
 base: race_circle_plane
 devices:
-  cpu: {num_envs: 4096, ppo.desired_kl: 0.01}   # race_circle's CPU setting is tuned for it alone
+  # On 2 CPU cores: 2,048 envs and 8 minibatches (6,144 samples each, as the GPU's 4,096 / 16) halve
+  # an iteration, the compiled loss makes the update 1.5x faster, and 800 iterations meet the bar
+  # on 3 seeds where 600 of 4,096 envs missed the split-S on seed 0; about 17 min a run (BENCHMARKS.md,
+  # issue 22). The GPU keeps 4,096 envs and 600 iterations.
+  cpu: {num_envs: 2048, ppo.num_mini_batches: 8, ppo.desired_kl: 0.01, ppo.compile_loss: true,
+        runner.max_iterations: 800}
 race:
   track: null                  # the generator's tracks instead
   generator:
@@ -44,8 +49,9 @@ policy:
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]
 runner:
-  # 600, not 400: at 400 seed 1 had not converged (level-3 success 0.47) and crashed into the floor
-  # in 70% of the split_s random starts; at 600 every seed meets the zero-shot bar (BENCHMARKS.md).
+  # 600 (the GPU's; the CPU trains 800, above), not 400: at 400 seed 1 had not converged (level-3
+  # success 0.47) and crashed into the floor in 70% of the split_s random starts; at 600 every seed
+  # met the zero-shot bar with rsl-rl's update (BENCHMARKS.md).
   max_iterations: 600
   save_interval: 50
   goal_crash_rate: null        # no goal: the bar is the zero-shot evaluation on circle and split_s

@@ -9,6 +9,9 @@
 # The observation is race_random's: gates relative to the drone, the next two of them, their
 # opening corners in the body frame (which carry the gate's size) and the body-frame velocity.
 base: race_random
+devices:
+  # Not race_random's CPU setting (2,048 envs, 800 iterations, the compiled loss): measured there only.
+  cpu: {num_envs: 4096, ppo.num_mini_batches: 16, ppo.compile_loss: false, runner.max_iterations: 600}
 race:
   gate_mode: plane
   gate_border: 0.1
