@@ -288,7 +288,7 @@ def config_from_dict(data: dict, schemas: dict[str, type[TaskConfig]]) -> TaskCo
 
 def _list_index(node: list, k: str, path: str) -> int:
     """`k` as an index into the list `node` (`race.generator.1.num_tracks`: the second level)."""
-    if not k.isdigit() or int(k) >= len(node):
+    if not (k.isascii() and k.isdigit()) or int(k) >= len(node):
         raise ConfigError(f"override '{path}': '{k}' is not an index of a {len(node)}-item list")
     return int(k)
 
