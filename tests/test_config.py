@@ -92,6 +92,20 @@ def test_a_schema_check_names_the_key_where_the_file_sets_it(override, key):
         load_task_config("race_circle", [override])
 
 
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    """`2e-3` is a float on the command line and in a file (PyYAML alone reads it as a string, as
+    YAML 1.1 does, and the learning rate's check then refused it); an int field still wants an
+    integer, and a word stays a string."""
+    cfg = load_task_config("hover", ["ppo.learning_rate=2e-3", "reward.crash=-1E+1"])
+    assert (cfg.ppo.learning_rate, cfg.reward.crash) == (0.002, -10.0)
+    variant = _write(tmp_path / "v.yaml", "base: hover\nppo:\n  learning_rate: 5e-4\n")
+    assert load_task_config(str(variant)).ppo.learning_rate == 0.0005
+    with pytest.raises(ConfigError, match="'num_envs' must be an integer, got 1000.0"):
+        load_task_config("hover", ["num_envs=1e3"])
+    with pytest.raises(ConfigError, match="must be a number, got '2e'"):
+        load_task_config("hover", ["ppo.learning_rate=2e"])
+
+
 def test_an_override_steps_into_a_list_by_index():
     """`race.generator.1.num_tracks` sets the second generator level's and nothing else; an index
     past the list's end or a name where a list is are one-line errors naming the override."""

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import yaml
 
 from warpquad.errors import ConfigError
-from warpquad.schema import CFG_DIR, from_dict, read_yaml, require
+from warpquad.schema import CFG_DIR, from_dict, load_yaml, read_yaml, require
 
 if TYPE_CHECKING:
     from warpquad.observation import Slot
@@ -311,7 +311,7 @@ def apply_overrides(data: dict, overrides: list[str] | None) -> dict:
             if not isinstance(node, dict | list):
                 raise ConfigError(f"override '{path}': '{k}' is not a section")
         last = keys[-1]
-        node[_list_index(node, last, path) if isinstance(node, list) else last] = yaml.safe_load(raw)
+        node[_list_index(node, last, path) if isinstance(node, list) else last] = load_yaml(raw)
     return data
 
 

@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
-import yaml
 from rsl_rl.algorithms import Distillation
 
 from warpquad.config import TaskConfig
 from warpquad.errors import CheckpointError
+from warpquad.schema import load_yaml
 
 if TYPE_CHECKING:
     from warpquad.env import WarpEnv
@@ -96,7 +96,7 @@ def run_config(run_dir: Path) -> TaskConfig:
     if not path.is_file():
         raise CheckpointError(f"{run_dir} has no {CONFIG_FILE}: not a warpquad run directory")
     with open(path) as f:
-        return _config(yaml.safe_load(f))
+        return _config(load_yaml(f))
 
 
 def checkpoint_config(path: Path, ckpt: dict) -> TaskConfig:
