@@ -92,12 +92,13 @@ def test_a_schema_check_names_the_key_where_the_file_sets_it(override, key):
         load_task_config("race_circle", [override])
 
 
-def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
-    """`2e-3` is a float on the command line and in a file (PyYAML alone reads it as a string, as
-    YAML 1.1 does, and the learning rate's check then refused it); an int field still wants an
+def test_exponent_floats_are_numbers_as_in_yaml_1_2(tmp_path):
+    """`2e-3` is a float on the command line and in a file (PyYAML alone reads it, and `1.5e1`, as a
+    string, as YAML 1.1 does, and the learning rate's check then refused it); an int field still wants an
     integer, and a word stays a string."""
-    cfg = load_task_config("hover", ["ppo.learning_rate=2e-3", "reward.crash=-1E+1"])
-    assert (cfg.ppo.learning_rate, cfg.reward.crash) == (0.002, -10.0)
+    cfg = load_task_config("hover", ["ppo.learning_rate=2e-3", "reward.crash=-1E+1", "reward.alive=1.5e1"])
+    assert (cfg.ppo.learning_rate, cfg.reward.crash, cfg.reward.alive) == (0.002, -10.0, 15.0)
+    assert load_task_config("hover", ["reward.alive=.5e1"]).reward.alive == 5.0
     variant = _write(tmp_path / "v.yaml", "base: hover\nppo:\n  learning_rate: 5e-4\n")
     assert load_task_config(str(variant)).ppo.learning_rate == 0.0005
     with pytest.raises(ConfigError, match="'num_envs' must be an integer, got 1000.0"):

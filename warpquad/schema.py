@@ -113,14 +113,14 @@ def to_dict(cfg: Any) -> dict:
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, reading exponent floats without a dot (`1e-3`, `2E+4`) as floats, as YAML
-    1.2 does: PyYAML follows YAML 1.1 there and returns the string '1e-3'."""
+    """PyYAML's safe loader, reading every exponent float as YAML 1.2 does (`1e-3`, `1.0e5`, `.5E3`):
+    PyYAML follows YAML 1.1, which wants a dot and a signed exponent, and returns the others as strings."""
 
 
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9][0-9_]*(?:\.[0-9_]*)?)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"),
 )
 
 
