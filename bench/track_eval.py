@@ -13,7 +13,13 @@ over the tracks, the worst success and the mean lap ratio.
     python bench/track_eval.py --checkpoint <ckpt> --track warpquad/cfg/tracks/heldout --episodes 100
 
 `--track` takes a name (warpquad/cfg/tracks/<name>.yaml), a YAML path or a folder (all its
-*.yaml, sorted); it is repeatable.
+*.yaml, sorted); it is repeatable. `--courses train` flies a checkpoint trained on generated
+courses (race_random*) on its own courses, `--courses fresh` on a new sample of the same levels
+(every generator seed moved on): many episodes at once, one per env, each on a course drawn per
+level, from its start pose, reported per level with the share of courses flown that succeed less
+than half the time. It measures a generalist on its distribution rather than on 20 courses:
+
+    python bench/track_eval.py --checkpoint <ckpt> --courses train --courses fresh --course-episodes 8192 --episode-s 20
 """
 
 from __future__ import annotations
@@ -101,6 +107,23 @@ def markdown_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def courses_table(results: list[dict]) -> str:
+    """Success per generator level of each `--courses` evaluation, and their totals."""
+    head = ["level", *(f"success ({r['courses']} courses)" for r in results)]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for k in range(results[0]["levels"]):
+        lines.append(f"| {k} | " + " | ".join(_pct(r["success_by_level"][k]) for r in results) + " |")
+    for label, key in (
+        ("all episodes", "success_rate"),
+        ("crash rate", "crash_rate"),
+        ("courses below 50%", "courses_below_half"),
+        ("courses never flown through", "courses_never"),
+    ):
+        lines.append(f"| {label} | " + " | ".join(_pct(r[key]) for r in results) + " |")
+    lines.append("| courses flown | " + " | ".join(str(r["courses_flown"]) for r in results) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, help="model_<it>.pt of a race run (the generalist)")
@@ -108,10 +131,18 @@ def main(argv: list[str] | None = None) -> int:
         "--track",
         dest="tracks",
         action="append",
-        required=True,
+        default=[],
         metavar="NAME|FILE|DIR",
         help="a track name, a track YAML file or a folder of them (repeatable)",
     )
+    p.add_argument(
+        "--courses",
+        action="append",
+        default=[],
+        choices=["train", "fresh"],
+        help="a generated-course checkpoint on its own courses (train) or on a new sample of its levels (fresh)",
+    )
+    p.add_argument("--course-episodes", type=int, default=4096, help="episodes for each --courses, one per env")
     p.add_argument(
         "--specialist",
         action="append",
@@ -132,13 +163,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the rows and the summary to this JSON file")
     args = p.parse_args(argv)
     try:
-        from warpquad.evaluation import evaluate_tracks
+        from warpquad.evaluation import evaluate_courses, evaluate_tracks
 
+        if not args.tracks and not args.courses:
+            raise ConfigError("nothing to evaluate: give --track and/or --courses")
         specialists = parse_specialists(args.specialist)
         device = pick_device(args.device)
-        result = evaluate_tracks(
-            args.checkpoint, args.tracks, device, args.episodes, args.overrides, specialists, args.episode_s
-        )
+        result = {}
+        if args.tracks:
+            result = evaluate_tracks(
+                args.checkpoint, args.tracks, device, args.episodes, args.overrides, specialists, args.episode_s
+            )
+        result["courses"] = [
+            evaluate_courses(args.checkpoint, device, args.course_episodes, c, args.overrides, args.episode_s)
+            for c in args.courses
+        ]
         if args.json:
             try:
                 Path(args.json).write_text(json.dumps(result, indent=2, default=str))
@@ -147,11 +186,19 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001
         return fail(e)
     setting = f", {' '.join(args.overrides)}" if args.overrides else ""
-    print(
-        f"{args.checkpoint}: {result['episodes']} episodes of {result['episode_s']:g} s per track from the "
-        f"start pose, on {device}{setting}"
-    )
-    print(markdown_table(result))
+    if args.tracks:
+        print(
+            f"{args.checkpoint}: {result['episodes']} episodes of {result['episode_s']:g} s per track from the "
+            f"start pose, on {device}{setting}"
+        )
+        print(markdown_table(result))
+    if result["courses"]:
+        c = result["courses"][0]
+        print(
+            f"{args.checkpoint}: {c['episodes']} episodes of {c['episode_s']:g} s on generated courses, one per env, "
+            f"from each course's start pose, on {device}{setting}"
+        )
+        print(courses_table(result["courses"]))
     return 0
 
 

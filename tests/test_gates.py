@@ -391,8 +391,8 @@ def test_gate_events_match_numpy():
     qpos[:, :3] = p1
     qpos[:, 3] = 1.0
     with wp.ScopedDevice("cpu"):
-        level_stats = wp.zeros(1, dtype=float)
-        rb = PerEnv(RaceBuffers, n, shapes={"gate_offset": (1,)}, per_shard={"level_stats": lambda s: level_stats})
+        track_stats = wp.zeros(1, dtype=float)
+        rb = PerEnv(RaceBuffers, n, shapes={"gate_offset": (1,)}, per_shard={"track_stats": lambda s: track_stats})
     rb.arrays["prev_pos"].assign(p0.astype(np.float32))
     rb.arrays["target_gate"].assign(target.astype(np.int32))
     detect_gate_crossings(table, wp.array(qpos, dtype=float, device="cpu"), rb.view(Shard(0, n, None, None, True)))

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import warpquad
-from warpquad.curriculum import Curriculum, progress_weights
+from warpquad.curriculum import TRACK_DECAY, Curriculum, progress_weights
 from warpquad.errors import ConfigError
 from warpquad.tasks import load_task_config
 from warpquad.trackgen import limit_violation, track_limits_report
@@ -308,10 +308,13 @@ def test_progress_weights():
     np.testing.assert_allclose(progress_weights(np.zeros(4), np.zeros(4), 0.05), 0.25)
 
 
-def _feed(c: Curriculum, episodes: list[float], successes: list[float]) -> dict[str, float]:
-    """One iteration's finished episodes per level (written as the kernels would), then its read."""
-    block = np.stack([episodes, successes], 1).reshape(-1)
-    c.level_stats.assign(np.tile(block, c.num_shards).astype(np.float32) / c.num_shards)
+def _feed(c: Curriculum, episodes: list[float], successes: list[float], per_track: bool = False) -> dict[str, float]:
+    """One iteration's finished episodes per level (on its first track) or per track, written into
+    the per-track counters as the kernels would (split over the shards), then its read."""
+    counts = np.zeros((c.num_tracks, 2))
+    rows = np.arange(c.num_tracks) if per_track else c.level_first
+    counts[rows] = np.stack([episodes, successes], 1)
+    c.track_stats.assign(np.tile(counts.reshape(-1), c.num_shards).astype(np.float32) / c.num_shards)
     return c.read()
 
 
@@ -346,6 +349,73 @@ def test_curriculum_weights_move_toward_the_level_whose_success_changes():
         _feed(u, [50, 50], [s, 0])
         u.end_iteration()
     np.testing.assert_allclose(u.weights, 0.5)
+
+
+def _failure_shares(counts: np.ndarray, levels: list[list[int]], floor: float) -> np.ndarray:
+    """NumPy reference: per level, each track's (E - S + 1) / (E + 2) + floor over the level's sum."""
+    e, s = counts[:, 0], counts[:, 1]
+    w = (e - s + 1.0) / (e + 2.0) + floor
+    out = np.empty_like(w)
+    for tracks in levels:
+        out[tracks] = w[tracks] / w[tracks].sum()
+    return out
+
+
+def test_failure_sampling_weights_tracks_by_their_decayed_failure_rate():
+    c = Curriculum([0, 0, 0, 1, 1], 2, "uniform", interval=2, floor=0.02, track_sampling="failures", track_floor=0.1)
+    levels = [[0, 1, 2], [3, 4]]
+    np.testing.assert_allclose(c.track_shares(), [1 / 3] * 3 + [1 / 2] * 2, rtol=1e-6)  # nothing flown yet
+    assert c.read()["Curriculum/tracks_failing"] == 0.0  # an unflown track counts as half failed, not more
+    # Window 1: track 0 always succeeds, track 1 always fails, track 2 unflown; track 3 half, track 4 fails.
+    episodes, successes = [4, 4, 0, 2, 3], [4, 0, 0, 1, 0]
+    for _ in range(2):
+        log = _feed(c, episodes, successes, per_track=True)
+        c.end_iteration()
+    assert log["Curriculum/level_0_success"] == pytest.approx(0.5)  # the level's counts: its tracks' sums
+    window = 2 * np.stack([episodes, successes], 1).astype(float)
+    np.testing.assert_allclose(c.track_shares(), _failure_shares(window, levels, 0.1), rtol=1e-5)
+    shares = c.track_shares()
+    assert shares[1] > shares[2] > shares[0] and shares[4] > shares[3]
+    assert c.read()["Curriculum/tracks_failing"] == pytest.approx(2 / 5)  # tracks 1 and 4
+    # Window 2: track 0 now fails too; the old counts decay.
+    for _ in range(2):
+        _feed(c, [3, 0, 0, 0, 0], [0, 0, 0, 0, 0], per_track=True)
+        c.end_iteration()
+    decayed = TRACK_DECAY * window + 2 * np.array([[3.0, 0.0], [0, 0], [0, 0], [0, 0], [0, 0]])
+    np.testing.assert_allclose(c.track_shares(), _failure_shares(decayed, levels, 0.1), rtol=1e-5)
+    np.testing.assert_allclose(c.sampler.track_cdf.numpy()[[2, 4]], 1.0)  # each level's last share ends at 1
+    np.testing.assert_allclose(c.weights, 0.5)  # the level weights are the level curriculum's ('uniform')
+    # Uniform track sampling keeps the shares and the kernel's uniform draw.
+    u = Curriculum([0, 0, 1], 1, "uniform", interval=1, floor=0.02)
+    _feed(u, [5, 5, 5], [5, 0, 0], per_track=True)
+    u.end_iteration()
+    assert not u.sampler.weighted_tracks and "Curriculum/tracks_failing" not in u.read()
+    np.testing.assert_allclose(u.track_shares(), [0.5, 0.5, 1.0])
+    with pytest.raises(ValueError, match="track sampling must be one of"):
+        Curriculum([0], 1, "uniform", 1, 0.02, track_sampling="hard")
+
+
+def test_failure_sampling_draws_each_track_by_its_share():
+    """The spawn kernel of the captured step draws a level's track by the shares the host wrote."""
+    env = warpquad.make_env(
+        "race_circle",
+        num_envs=4000,
+        race__track=None,
+        race__generator=[{"num_tracks": 4, "seed": 7, "loop": False, "n_gates": [3, 4]}, {"num_tracks": 2, "seed": 20}],
+        race__track_sampling="failures",
+    )
+    c = env.curriculum
+    counts = np.array([[10.0, 10.0], [10.0, 0.0], [0.0, 0.0], [6.0, 3.0], [8.0, 8.0], [8.0, 0.0]])
+    state = c.state_dict()
+    c.load_state_dict(state | {"track_counts": counts.tolist()})
+    want = 0.5 * _failure_shares(counts, [[0, 1, 2, 3], [4, 5]], env.cfg.race.track_floor)
+    for _ in range(3):  # every env crashes and respawns in each step
+        env.view.qpos[:, 2] = -1.0
+        env.step(torch.zeros(env.num_envs, 4))
+        freq = np.bincount(env.track_index.numpy(), minlength=6) / env.num_envs
+        np.testing.assert_array_less(np.abs(freq - want), 4 * np.sqrt(want * (1 - want) / env.num_envs))
+    with pytest.raises(ValueError, match="6 tracks, this task 2"):
+        Curriculum([0, 1], 1, "uniform", 1, 0.02).load_state_dict(c.state_dict())
 
 
 def test_curriculum_is_logged_by_the_trainer(tmp_path):
@@ -394,12 +464,15 @@ def test_resume_continues_the_curriculum(tmp_path):
     t1.learn(2)
     t1.env.curriculum.set_weights(np.array([0.8, 0.2]))  # as if progress had moved them
     t1.env.curriculum._window[:] = [[5.0, 1.0], [7.0, 3.0]]
+    t1.env.curriculum._track_counts[:] = [[1.0, 0.0], [2.0, 2.0], [0.5, 0.0], [3.0, 1.0]]
     path = t1.save()
     t2 = Trainer(cfg, "cpu", tmp_path / "run", resume_from=path, quiet=True)
     c1, c2 = t1.env.curriculum, t2.env.curriculum
     np.testing.assert_allclose(c2.weights, [0.8, 0.2])
     np.testing.assert_allclose(c2.sampler.level_weight.numpy(), [0.8, 0.2])
     np.testing.assert_allclose(c2._window, c1._window)
+    np.testing.assert_allclose(c2._track_counts, c1._track_counts)
+    np.testing.assert_allclose(c2._track_window, c1._track_window)
     np.testing.assert_allclose(c2._previous, c1._previous)
     assert c2._iterations == c1._iterations == 2
     bad = Curriculum([0, 1, 2], 1, "progress", 1, 0.02)
@@ -421,6 +494,8 @@ def test_resume_continues_the_curriculum(tmp_path):
         ({"race.track": None, "race.generator": [{"num_tracks": 0}]}, "'race.generator[0].num_tracks'"),
         ({"race.curriculum": "hardest"}, "choose from"),
         ({"race.curriculum_interval": 0}, "'race.curriculum_interval'"),
+        ({"race.track_sampling": "hardest"}, "choose from"),
+        ({"race.track_floor": 0.0}, "'race.track_floor'"),
     ],
 )
 def test_config_rules(overrides, message):

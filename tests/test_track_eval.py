@@ -12,6 +12,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -229,3 +230,98 @@ def test_cli_end_to_end_on_circle_and_split_s(ckpts, tmp_path, capsys):
     assert m["episode_s"] == pytest.approx(1.5) and m["overrides"] == ["race.gate_mode=plane"]
     assert m["rows"][0]["specialist"] == str(spec) and m["rows"][1]["specialist"] is None
     assert set(m["summary"]) >= {"success_rate_mean", "success_rate_min", "success_rate_min_track", "lap_ratio_mean"}
+
+
+# -- many courses at once (--courses) ------------------------------------------------------------
+
+STILL = ["race.spawn_pos_noise=0.0", "race.spawn_max_lin_vel=0.0", "race.spawn_max_ang_vel=0.0"]
+
+
+@pytest.fixture(scope="module")
+def multi_ckpt(tmp_path_factory, drops) -> Path:
+    """A one-iteration checkpoint trained on the two drop courses (2 gates, open) and the circle (8
+    gates, a loop) at once, each its own level."""
+    base = tmp_path_factory.mktemp("courses")
+    tracks = f"race.tracks=[{drops / 'near.yaml'}, {drops / 'drop.yaml'}, circle]"
+    cfg = load_task_config(
+        "race_circle",
+        ["num_envs=16", "runner.num_steps_per_env=4", "runner.max_iterations=1", "ppo.num_mini_batches=1"]
+        + ["ppo.num_learning_epochs=1", "race.track=null", tracks],
+    )
+    Trainer(cfg, "cpu", base / "run", quiet=True).learn()
+    return base / "run" / "model_0.pt"
+
+
+def test_course_report_by_hand():
+    track = np.array([0, 0, 1, 2, 2, 2, 0])
+    success = np.array([1, 0, 1, 0, 0, 1, 1], dtype=bool)
+    r = evaluation.course_report(track, success, [0, 0, 1, 1])  # track 3 is never flown
+    assert r["success_by_level"] == {0: pytest.approx(3 / 4), 1: pytest.approx(1 / 3)}
+    assert r["courses_flown"] == 3
+    assert r["courses_below_half"] == pytest.approx(1 / 3)  # track 2 (1 of 3); track 0 holds 2 of 3
+    assert r["courses_never"] == 0.0
+
+
+def test_courses_match_each_course_flown_alone(multi_ckpt, drops):
+    """Without spawn noise a deterministic policy flies a course alike in every env: each level's
+    success over many envs on both courses is what a single-track evaluation of it gives."""
+    many = evaluation.evaluate_courses(multi_ckpt, "cpu", 64, "train", [*STILL, *EPISODE])
+    assert many["episodes"] == 64 and many["levels"] == 3 and many["courses_flown"] == 3
+    alone = [
+        evaluate(multi_ckpt, "cpu", 4, [*STILL, *EPISODE, *_play_track(str(drops / f"{n}.yaml"))], start="pose")
+        for n in ("near", "drop")
+    ] + [evaluate(multi_ckpt, "cpu", 4, [*STILL, *EPISODE, *_play_track("circle")], start="pose")]
+    for k, ev in enumerate(alone):
+        assert many["success_by_level"][k] == pytest.approx(ev["success_rate"]), k
+    # The near drop: every policy passes both gates, and the open course ends there (its own 2 gates,
+    # not the circle's 8); the untrained policy flies no lap of the circle.
+    assert alone[0]["success_rate"] == 1.0 and alone[2]["success_rate"] == 0.0
+    assert many["courses_below_half"] == pytest.approx(sum(ev["success_rate"] < 0.5 for ev in alone) / 3)
+
+
+def test_fresh_courses_move_every_generator_seed(ckpts, multi_ckpt, tmp_path, monkeypatch, capsys):
+    cfg = load_task_config(
+        "race_random",
+        ["num_envs=16", "runner.num_steps_per_env=4", "runner.max_iterations=1", "ppo.num_mini_batches=1"]
+        + [
+            "ppo.num_learning_epochs=1",
+            "race.generator=[{num_tracks: 2, seed: 3, loop: false, n_gates: [3, 3]}, {num_tracks: 2, seed: 50}]",
+        ],
+    )
+    Trainer(cfg, "cpu", tmp_path / "gen", quiet=True).learn()
+    seen = []
+    real = evaluation.evaluate
+    monkeypatch.setattr(evaluation, "evaluate", lambda *a, **k: (seen.append(a[3]), real(*a, **k))[1])
+    r = evaluation.evaluate_courses(tmp_path / "gen" / "model_0.pt", "cpu", 8, "fresh", [], 0.5)
+    assert r["courses"] == "fresh" and r["levels"] == 2 and r["episode_s"] == pytest.approx(0.5)
+    off = evaluation.FRESH_SEED_OFFSET
+    assert {f"race.generator.0.seed={3 + off}", f"race.generator.1.seed={50 + off}"} <= set(seen[0])
+    gen, _ = ckpts
+    with pytest.raises(ConfigError, match="trained on one track"):
+        evaluation.evaluate_courses(gen, "cpu", 8)
+    with pytest.raises(ConfigError, match="needs a checkpoint trained on generated courses"):
+        evaluation.evaluate_courses(multi_ckpt, "cpu", 8, "fresh")
+    with pytest.raises(ConfigError, match="'train' or 'fresh'"):
+        evaluation.evaluate_courses(multi_ckpt, "cpu", 8, "held")
+    bench = _bench()
+    _one_line_error(bench, capsys, ["--checkpoint", str(gen), "--device", "cpu"], "give --track and/or --courses")
+
+
+def test_cli_courses_table(multi_ckpt, tmp_path, capsys):
+    out = tmp_path / "courses.json"
+    args = ["--checkpoint", str(multi_ckpt), "--courses", "train", "--course-episodes", "16", "--episode-s", "1.0"]
+    assert _bench().main([*args, "--device", "cpu", "--json", str(out)]) == 0
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
+    assert table[0] == "| level | success (train courses) |"
+    assert [row.split(" | ")[0] for row in table[2:]] == [
+        "| 0",
+        "| 1",
+        "| 2",
+        "| all episodes",
+        "| crash rate",
+        "| courses below 50%",
+        "| courses never flown through",
+        "| courses flown",
+    ]
+    m = json.loads(out.read_text())
+    assert "rows" not in m and m["courses"][0]["episodes"] == 16 and m["courses"][0]["courses_flown"] == 3

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from warpquad.config import TaskConfig
@@ -118,12 +119,18 @@ def evaluate(
 
 
 def run_episodes(env, policy) -> dict:
-    """One episode in every env from a fresh reset; per-episode statistics gathered on the device."""
+    """One episode in every env from a fresh reset; per-episode statistics gathered on the device.
+    A multi-track race env (race_random's generated courses) flies each env's own track; its
+    report adds the success by level and the share of courses flown that failed."""
     n, dev = env.num_envs, env.device
     race = isinstance(env, RaceEnv)
     obs, _ = env.reset()
     env.episode_stats(clear=True)
     first_gate = env.target_gate.long().clone() if race else None  # a random start spawns at the gate before
+    if race:  # each env's first episode: its track's gate count and kind (they change at a respawn)
+        track = env.track_index.long().clone()
+        num_gates = env.env_num_gates.clone()
+        open_course = ~env.env_loop
     finished = torch.zeros(n, dtype=torch.bool, device=dev)
     crashed = torch.zeros(n, dtype=torch.bool, device=dev)
     gates = torch.zeros(n, dtype=torch.int64, device=dev)
@@ -140,15 +147,15 @@ def run_episodes(env, policy) -> dict:
             max_speed = torch.where(live, torch.maximum(max_speed, env.view.qvel[:, :3].norm(dim=1)), max_speed)
             if race:
                 passed = torch.where(new, env.episode_gates.long(), env.gates_passed.long())
-                lap_now = live & (passed // env.num_gates > laps)
+                lap_now = live & (passed // num_gates > laps)
                 if bool(lap_now.any()):
                     lap_times.append(((t + 1 - lap_start[lap_now]) * env.step_dt).float())
                     lap_start = torch.where(lap_now, t + 1, lap_start)
-                    laps = torch.where(lap_now, passed // env.num_gates, laps)
+                    laps = torch.where(lap_now, passed // num_gates, laps)
                 gates = torch.where(new, env.episode_gates.long(), gates)
             ended = new & ~extras["time_outs"].bool()
-            if race and not env.track.loop:  # an open course flown to its last gate ends as a success
-                course = ended & (env.episode_gates.long() >= env.num_gates)
+            if race:  # an open course flown to its last gate ends as a success
+                course = ended & open_course & (env.episode_gates.long() >= num_gates)
                 completed |= course
                 ended &= ~course
             crashed |= ended
@@ -162,10 +169,11 @@ def run_episodes(env, policy) -> dict:
     if isinstance(env, QuadEnv):  # a free body's speed (cart-pole's first velocities are a slider and a hinge)
         out |= {"max_speed_m_s": float(max_speed.max()), "mean_max_speed_m_s": float(max_speed.mean())}
     if race:
+        # A full lap (or an open course to its end) without a crash in the episode.
+        success = ((laps >= 1) | completed).logical_and(~crashed)
         out |= {
             "gates_per_episode": float(gates.float().mean()),
-            # A full lap (or an open course to its end) without a crash in the episode.
-            "success_rate": float(((laps >= 1) | completed).logical_and(~crashed).float().mean()),
+            "success_rate": float(success.float().mean()),
             "laps_per_episode": float(laps.float().mean()),
             "lap_time_best_s": float(laps_all.min()) if laps_all.numel() else None,
             "lap_time_mean_s": float(laps_all.mean()) if laps_all.numel() else None,
@@ -173,6 +181,8 @@ def run_episodes(env, policy) -> dict:
             # Where the crashes start: one deterministic failure often owns a single start.
             "crash_rate_by_first_gate": _rate_by_first_gate(first_gate, crashed),
         }
+        if env.num_tracks > 1:
+            out |= course_report(track.cpu().numpy(), success.cpu().numpy(), env.track_levels)
     else:
         out["success_rate"] = float((~crashed).float().mean())
         # The step kernel records the distance at each time-out before the masked reset moves the
@@ -182,6 +192,27 @@ def run_episodes(env, policy) -> dict:
         if "final_distance" in stats:  # hover's
             out["final_distance_mean"] = stats["final_distance"]
     return out
+
+
+def course_report(track: np.ndarray, success: np.ndarray, track_level: list[int]) -> dict:
+    """Episodes on many courses (each env's track and whether it succeeded): the success rate per
+    level, the courses flown, and the share of them whose episodes succeeded less than half the time
+    (the held-out set's bar, over every course flown)."""
+    levels = np.asarray(track_level)
+    episodes = np.bincount(track, minlength=levels.size)
+    successes = np.bincount(track, weights=success.astype(float), minlength=levels.size)
+    flown = episodes > 0
+    rate = successes[flown] / episodes[flown]
+    by_level = {}
+    for k in range(int(levels.max()) + 1):
+        e = episodes[levels == k].sum()
+        by_level[k] = float(successes[levels == k].sum() / e) if e > 0 else None
+    return {
+        "success_by_level": by_level,
+        "courses_flown": int(flown.sum()),
+        "courses_below_half": float(np.mean(rate < 0.5)),
+        "courses_never": float(np.mean(rate == 0.0)),
+    }
 
 
 def _rate_by_first_gate(first_gate: torch.Tensor, crashed: torch.Tensor) -> dict[int, float]:
@@ -332,6 +363,51 @@ def evaluate_tracks(
         "rows": rows,
         "summary": summarize_tracks(rows),
     }
+
+
+FRESH_SEED_OFFSET = 1_000_000
+"""Moves every generator level's seed for courses a run never trained on: training levels use
+seeds below 100,000 (256-1,024 courses each from a base), the shipped held-out set 900,000-907,999."""
+
+
+def evaluate_courses(
+    checkpoint: str | Path,
+    device: str,
+    episodes: int = 4096,
+    courses: str = "train",
+    overrides: list[str] | None = None,
+    episode_s: float | None = None,
+) -> dict:
+    """A checkpoint trained on many courses (race.generator or race.tracks), flown on them at once:
+    `episodes` deterministic episodes, one per env, each on a course drawn uniformly over the
+    levels and then over the level's courses, from the course's start pose (perturbed). courses:
+    'train' (the run's own courses) or 'fresh' (generated courses only: every level's seed moved by
+    FRESH_SEED_OFFSET, a new sample of the same distribution). With 2,048 courses and 4,096
+    episodes this measures success on the distribution itself, where the 20-course held-out set
+    measures it on a few."""
+    from warpquad.training import checkpoint_config, load_checkpoint
+
+    if courses not in ("train", "fresh"):
+        raise ConfigError(f"courses must be 'train' or 'fresh', got {courses!r}")
+    if episodes < 1:
+        raise ConfigError(f"episodes must be >= 1, got {episodes}")
+    if episode_s is not None and not episode_s > 0:
+        raise ConfigError(f"episode_s must be > 0, got {episode_s}")
+    _race_checkpoint(checkpoint, "checkpoint")
+    cfg = checkpoint_config(Path(checkpoint), load_checkpoint(Path(checkpoint)))
+    levels = cfg.race.generator
+    if courses == "fresh" and not levels:
+        raise ConfigError(f"--courses fresh needs a checkpoint trained on generated courses ({checkpoint} was not)")
+    if not levels and len(cfg.race.tracks) < 2:
+        raise ConfigError(f"{checkpoint} was trained on one track: evaluate it with --track")
+    extra = ["race.curriculum=uniform", "race.track_sampling=uniform"]
+    if courses == "fresh":
+        extra += [f"race.generator.{k}.seed={g.seed + FRESH_SEED_OFFSET}" for k, g in enumerate(levels)]
+    if episode_s is not None:
+        extra.append(f"termination.episode_length_s={episode_s}")
+    ev = evaluate(checkpoint, device, episodes, [*extra, *(overrides or [])], start="pose")
+    levels_flown = len(ev["success_by_level"])
+    return {"checkpoint": str(checkpoint), "device": device, "courses": courses, "levels": levels_flown, **ev}
 
 
 def summarize_tracks(rows: list[dict]) -> dict:

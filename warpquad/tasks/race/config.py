@@ -144,6 +144,12 @@ class RaceConfig:
     """PPO iterations per curriculum window (the weights are recomputed at the end of each)."""
     curriculum_floor: float = 0.02
     """Added to every level's learning progress |delta success|, so that no level is dropped."""
+    track_sampling: Literal["uniform", "failures"] = "uniform"
+    """How a reset picks a track of the drawn level: 'uniform', or 'failures' (hard-example replay:
+    in proportion to the track's recent failure rate plus track_floor, recomputed every
+    curriculum_interval iterations, so that the courses the policy fails on come back more often)."""
+    track_floor: float = 0.1
+    """Added to every track's failure rate with track_sampling 'failures', so that no solved track is dropped."""
     gate_mode: Literal["sphere", "plane"] = "sphere"
     """'sphere' (the recipe): a pass is coming within `gate_radius` of the target gate's centre.
     'plane': a pass is crossing the target gate's plane forward (+x) inside its opening, tested on
@@ -209,6 +215,7 @@ class RaceConfig:
         require(all(self.tracks), "tracks", "needs track names or YAML paths")
         require(self.curriculum_interval >= 1, "curriculum_interval", "must be >= 1")
         require(self.curriculum_floor > 0, "curriculum_floor", "must be > 0")
+        require(self.track_floor > 0, "track_floor", "must be > 0")
         require(self.gate_radius > 0, "gate_radius", "must be > 0")
         require(0.0 <= self.start_pose_prob <= 1.0, "start_pose_prob", "must be in [0, 1]")
         for name in ("spawn_pos_noise", "spawn_max_tilt_rad", "spawn_yaw_noise_rad", "spawn_max_lin_vel"):

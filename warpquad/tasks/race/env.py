@@ -119,6 +119,7 @@ class RaceEnv(QuadEnv):
         """The track of a single-track env (of a multi-track one: its first track)."""
         self.plane_gates = cfg.race.gate_mode == "plane"
         self._track_gates = torch.tensor([len(t.gates) for t in self.tracks], device=device)
+        self._track_loop = torch.tensor([t.loop for t in self.tracks], device=device)
         super().__init__(cfg, device)
 
     def _alloc_task_buffers(self) -> None:
@@ -126,12 +127,18 @@ class RaceEnv(QuadEnv):
         rc = self.cfg.race
         self._gates = track_table(self.tracks, rc.gate_border, rc.gate_pos_noise)
         self.curriculum = Curriculum(
-            self.track_levels, self.num_shards, rc.curriculum, rc.curriculum_interval, rc.curriculum_floor
+            self.track_levels,
+            self.num_shards,
+            rc.curriculum,
+            rc.curriculum_interval,
+            rc.curriculum_floor,
+            rc.track_sampling,
+            rc.track_floor,
         )
         self.race_buffers = self._declare(
             RaceBuffers,
             shapes={"gate_offset": (self.max_gates,)},
-            per_shard={"level_stats": lambda s: self.curriculum.block(s.index)},
+            per_shard={"track_stats": lambda s: self.curriculum.block(s.index)},
         )
         self.race_params = fill(
             RaceParams,
@@ -243,6 +250,11 @@ class RaceEnv(QuadEnv):
     def env_num_gates(self) -> torch.Tensor:
         """Gates of each env's current track (num_envs)."""
         return self._track_gates[self.view.track_index.long()]
+
+    @property
+    def env_loop(self) -> torch.Tensor:
+        """Whether each env's current track is a loop (num_envs, bool)."""
+        return self._track_loop[self.view.track_index.long()]
 
     @property
     def track_index(self) -> torch.Tensor:

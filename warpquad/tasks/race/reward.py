@@ -3,7 +3,7 @@ the target's advance and laps, termination and the episode's race statistics."""
 
 import warp as wp
 
-from warpquad.curriculum import record_level
+from warpquad.curriculum import record_episode
 from warpquad.env import CRASHED, FINISHED, NON_FINITE, TIME_OUT, EnvBuffers, state_is_finite
 from warpquad.gates import GATE_CRASH, GATE_PASS, gate_position, segment_gate_event, to_gate_frame
 from warpquad.math import in_box, potential
@@ -116,5 +116,5 @@ def race_reward(
         wp.atomic_add(env.stats, Stat.LAPS, float(passed // num_gates))
         # Success: a full lap without a crash, or an open course flown to its end.
         success = (not crashed) and (finished or passed >= num_gates)
-        record_level(rb.level_stats, r.sampler.track_level[track], success)
+        record_episode(rb.track_stats, track, success)
     return done
