@@ -260,6 +260,7 @@ def test_course_report_by_hand():
     assert r["courses_flown"] == 3
     assert r["courses_below_half"] == pytest.approx(1 / 3)  # track 2 (1 of 3); track 0 holds 2 of 3
     assert r["courses_never"] == 0.0
+    assert r["course_episodes"] == [3, 1, 3, 0] and r["course_successes"] == [2, 1, 1, 0]
 
 
 def test_courses_match_each_course_flown_alone(multi_ckpt, drops):

@@ -196,8 +196,9 @@ def run_episodes(env, policy) -> dict:
 
 def course_report(track: np.ndarray, success: np.ndarray, track_level: list[int]) -> dict:
     """Episodes on many courses (each env's track and whether it succeeded): the success rate per
-    level, the courses flown, and the share of them whose episodes succeeded less than half the time
-    (the held-out set's bar, over every course flown)."""
+    level, the courses flown, the share of them whose episodes succeeded less than half the time
+    (the held-out set's bar, over every course flown), and each course's episodes and successes
+    (to compare policies course by course)."""
     levels = np.asarray(track_level)
     episodes = np.bincount(track, minlength=levels.size)
     successes = np.bincount(track, weights=success.astype(float), minlength=levels.size)
@@ -212,6 +213,8 @@ def course_report(track: np.ndarray, success: np.ndarray, track_level: list[int]
         "courses_flown": int(flown.sum()),
         "courses_below_half": float(np.mean(rate < 0.5)),
         "courses_never": float(np.mean(rate == 0.0)),
+        "course_episodes": episodes.astype(int).tolist(),
+        "course_successes": successes.astype(int).tolist(),
     }
 
 
