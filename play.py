@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from warpquad.cli import add_override_argument, fail, pick_device
+from warpquad.errors import ConfigError
 from warpquad.evaluation import PERTURBATIONS
 
 
@@ -79,6 +80,11 @@ def main(argv: list[str] | None = None) -> int:
             seconds = args.steps * cfg.sim.physics_dt * cfg.sim.substeps
             rollout_overrides = ["race.start_gate=fixed", f"termination.episode_length_s={seconds}", *rollout_overrides]
         lp = load_policy(args.checkpoint, args.num_envs, device, rollout_overrides)
+        if race and lp.env.num_tracks > 1:  # a lap, a plot and a recording are of one track
+            raise ConfigError(
+                f"this checkpoint flies {lp.env.num_tracks} tracks: play one with play.py --track NAME|FILE "
+                "(bench/track_eval.py --courses train evaluates it on all of them)"
+            )
         if args.export:
             for path in export(lp):
                 print(f"exported {path}")

@@ -561,9 +561,10 @@ def test_play_evaluates_a_multitrack_checkpoint_on_one_track(tmp_path, capsys):
     assert m["track"] == "split_s"
     ev = m["evaluation"]["nominal"]
     assert ev["episodes"] == 12 and {"gates_per_episode", "success_rate", "crash_rate"} <= set(ev)
-    # Without --track the policy's own tracks would be flown, whose gate counts differ per env.
+    # Without --track: one line naming --track and the many-course evaluation (a lap is of one track).
     assert play.main(args) == 2
-    assert "play.py --track" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "play.py --track" in err and "track_eval.py --courses" in err and len(err.strip().splitlines()) == 1
 
 
 # -- one track: as before -------------------------------------------------------------------------
