@@ -19,12 +19,15 @@ from warpquad.errors import ConfigError
 
 
 def _interrupt_on_sigterm() -> None:
-    """SIGTERM (a scheduler's preemption, `kill`) saves a checkpoint like Ctrl-C does."""
+    """SIGTERM (a scheduler's preemption, `kill`) saves a checkpoint like Ctrl-C does, and so does
+    SIGINT in a run started in the background of a script (`python train.py ... &`), where the shell
+    hands it SIGINT ignored and Python would keep it so."""
 
     def handler(signum, frame):
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -158,3 +160,32 @@ def test_device_sections(tmp_path):
     task.write_text("task: hover\ndevices:\n  cpu: {ppo.learnig_rate: 1}\n")
     with pytest.raises(ConfigError, match="unknown config key 'ppo.learnig_rate'"):
         load_task_config(str(task), device="cpu")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_run_started_in_the_background_saves_on_sigint_and_sigterm(tmp_path, sig):
+    """A script's `python train.py ... &` inherits SIGINT ignored from its shell; train.py restores
+    it, so `kill -INT` saves a checkpoint there as Ctrl-C does in a terminal, and SIGTERM does too."""
+    train = f"{sys.executable} train.py --task hover --device cpu --num-envs 64 --max-iterations 100000"
+    train += f" --set runner.num_steps_per_env=8 --set runner.save_interval=100000 --log-dir {tmp_path}"
+    proc = subprocess.Popen(
+        ["bash", "-c", f"{train} & echo pid $!; wait $!"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={"PATH": "/usr/bin:/bin", "CUDA_VISIBLE_DEVICES": "", "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        pid = int(proc.stdout.readline().split()[1])
+        lines = []
+        for line in proc.stdout:  # wait for the third iteration, then interrupt
+            lines.append(line)
+            if re.match(r"it\s+3/", line):
+                break
+        os.kill(pid, sig)
+        out = "".join(lines) + proc.communicate(timeout=120)[0]
+    finally:
+        proc.kill()
+    assert "interrupted: saving a checkpoint" in out, out
+    assert list(tmp_path.glob("hover/*/model_*.pt")), out
