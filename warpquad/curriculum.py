@@ -189,10 +189,6 @@ class Curriculum:
         blocks = self.track_stats.numpy().reshape(self.num_shards, self.num_tracks, int(TRACK_COLUMNS))
         return blocks.sum(0).astype(np.float64)
 
-    def counts(self) -> np.ndarray:
-        """Episodes and successes per level (L x 2) since the last clearing read."""
-        return np.add.reduceat(self.track_counts(), self.level_first, axis=0)
-
     def track_failure(self) -> np.ndarray:
         """Each track's smoothed failure rate over its decayed counts ('failures'; else 0.5 each)."""
         return failure_weights(self._track_counts, 0.0)
