@@ -259,6 +259,14 @@ def _track_key(spec: str) -> str:
     return str(p.resolve())
 
 
+def _check_episodes(episodes: int, episode_s: float | None) -> None:
+    """An evaluation's episode count and optional episode length, as one-line errors."""
+    if episodes < 1:
+        raise ConfigError(f"episodes must be >= 1, got {episodes}")
+    if episode_s is not None and not episode_s > 0:
+        raise ConfigError(f"episode_s must be > 0, got {episode_s}")
+
+
 def _race_checkpoint(path: str | Path, role: str) -> None:
     """Refuse a missing or non-race checkpoint before any env is built."""
     from warpquad.training import checkpoint_config, load_checkpoint
@@ -301,10 +309,7 @@ def evaluate_tracks(
     once per track. Returns {"rows": one dict per track, "summary": their means and the worst
     track, and the settings}. The ratio is of best laps: a mean would depend on how many laps each
     policy flew, since the first lap from the start pose includes the take-off."""
-    if episodes < 1:
-        raise ConfigError(f"episodes must be >= 1, got {episodes}")
-    if episode_s is not None and not episode_s > 0:
-        raise ConfigError(f"episode_s must be > 0, got {episode_s}")
+    _check_episodes(episodes, episode_s)
     specs = expand_tracks(tracks)
     if not specs:
         raise ConfigError("no track to evaluate")
@@ -392,10 +397,7 @@ def evaluate_courses(
 
     if courses not in ("train", "fresh"):
         raise ConfigError(f"courses must be 'train' or 'fresh', got {courses!r}")
-    if episodes < 1:
-        raise ConfigError(f"episodes must be >= 1, got {episodes}")
-    if episode_s is not None and not episode_s > 0:
-        raise ConfigError(f"episode_s must be > 0, got {episode_s}")
+    _check_episodes(episodes, episode_s)
     _race_checkpoint(checkpoint, "checkpoint")
     cfg = checkpoint_config(Path(checkpoint), load_checkpoint(Path(checkpoint)))
     levels = cfg.race.generator
