@@ -5,8 +5,8 @@
 #                  (setsid), so it outlives the call; watches them until the epoch second DEADLINE.
 #   STAGE=watch    watches until DEADLINE; KILL=regex stops (SIGINT, which saves) the runs it matches.
 #   STAGE=collect  waits until DEADLINE, SIGINTs what still runs, evaluates every last checkpoint at
-#                  once (race_random*: bench/track_eval.py on circle, split_s and the held-out set;
-#                  *_camera: play.py from the start pose and 100 random starts), packs $OUT/runs.tgz.
+#                  once (race_random*: bench/track_eval.py on circle, split_s and the held-out set
+#                  and 4,096 episodes on the run's own courses; *_camera: play.py from the start pose and 100 random starts), packs $OUT/runs.tgz.
 set -uo pipefail
 out=${OUT:-/tmp/out}
 root=${RUNS:-/tmp/gpu_runs}
@@ -68,7 +68,8 @@ collect)
     *race_random*)
       python bench/track_eval.py --checkpoint "$ckpt" --device cuda --track circle --track split_s \
         --track warpquad/cfg/tracks/heldout --episode-s 20 --episodes 100 \
-        --specialist circle=2.92 --specialist split_s=8.44 --json "$root/$n.tracks.json" \
+        --specialist circle=2.92 --specialist split_s=8.44 --courses train --course-episodes 4096 \
+        --json "$root/$n.tracks.json" \
         > "$root/$n.tracks.md" 2>&1 &
       ;;
     *)
