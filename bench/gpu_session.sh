@@ -6,7 +6,8 @@
 #   STAGE=watch    watches until DEADLINE; KILL=regex stops (SIGINT, which saves) the runs it matches.
 #   STAGE=collect  waits until DEADLINE, SIGINTs what still runs, evaluates every last checkpoint at
 #                  once (race_random*: bench/track_eval.py on circle, split_s and the held-out set
-#                  and 4,096 episodes on the run's own courses; *_camera: play.py from the start pose and 100 random starts), packs $OUT/runs.tgz.
+#                  and 4,096 episodes on the run's own courses; *_camera: play.py from the start
+#                  pose and 100 random starts), packs $OUT/runs.tgz.
 set -uo pipefail
 out=${OUT:-/tmp/out}
 root=${RUNS:-/tmp/gpu_runs}
