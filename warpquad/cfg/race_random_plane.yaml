@@ -15,6 +15,11 @@ devices:
 race:
   gate_mode: plane
   gate_border: 0.1
+  # Hard-example replay: within a level, courses are drawn by their recent failure rate (+0.1). Over
+  # seeds 0-2 it lifted success on the run's own courses from 88.0 / 81.3 / 87.3% to 90.4 / 91.5 /
+  # 89.5% and the held-out mean from 89.7% to 94.9%; it flew the split-S on one seed of three
+  # (uniform: two) (BENCHMARKS.md, issue 25).
+  track_sampling: failures
   generator:
     # Crazyflie rooms (5 x 3 x 2.7 m, the walls are crashes), 0.4-0.6 m gates, take-off from the floor.
     - {preset: room, num_tracks: 256, seed: 40000, loop: true}
