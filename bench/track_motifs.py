@@ -4,22 +4,28 @@ turns 128 degrees into a hairpin).
 
 Per training level, prints how many of its courses have a leg that drops more than --drop, and
 how many have one that drops more than --drop to a gate below --below and then turns more than
---turn degrees; then the legs of each --track, for comparison.
+--turn degrees; then the legs of each --track, for comparison. With --checkpoint (a run with
+`race.track_sampling: failures`), also how often that run's hard-example replay draws each motif
+course at the checkpoint, relative to drawing its level's courses alike.
 
     python bench/track_motifs.py --task race_random_plane --track split_s
     python bench/track_motifs.py --task race_random_plane --drop 1.5 --below 1.2 --turn 90
+    python bench/track_motifs.py --checkpoint runs/race_random_plane/<run>/model_599.pt
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 import numpy as np
 
+from warpquad.curriculum import failure_weights
 from warpquad.tasks import load_task_config
 from warpquad.trackgen import generate_track
 from warpquad.tracks import Track, load_track
+from warpquad.training import checkpoint_config, load_checkpoint
 
 
 def legs(track: Track) -> list[tuple[float, float, float]]:
@@ -45,18 +51,41 @@ def main() -> None:
     p.add_argument("--drop", type=float, default=2.0, help="m")
     p.add_argument("--below", type=float, default=1.4, help="m")
     p.add_argument("--turn", type=float, default=120.0, help="deg")
+    p.add_argument("--checkpoint", help="a hard-example replay run's checkpoint: its draw rate of each motif course")
     args = p.parse_args()
-    levels = load_task_config(args.task, []).race.generator
+    replay = None
+    if args.checkpoint:
+        ckpt = load_checkpoint(Path(args.checkpoint))
+        cfg = checkpoint_config(Path(args.checkpoint), ckpt)
+        if cfg.race.track_sampling != "failures":
+            raise SystemExit(f"{args.checkpoint}: not a run with race.track_sampling=failures")
+        levels = cfg.race.generator
+        counts = np.asarray(ckpt["env_state"]["curriculum"]["track_counts"])
+        replay = (counts, failure_weights(counts, cfg.race.track_floor))
+    else:
+        levels = load_task_config(args.task, []).race.generator
     motif_name = f"... into a gate below {args.below} m, then a turn > {args.turn} deg"
-    print(f"{args.task}: courses with a dive > {args.drop} m | {motif_name}")
+    print(f"{args.checkpoint or args.task}: courses with a dive > {args.drop} m | {motif_name}")
+    first = 0  # the level's first course in the run's track list
     for k, g in enumerate(levels):
-        dives = motif = 0
+        dives, motif = 0, []
         for j in range(g.num_tracks):
             ls = legs(generate_track(g, g.seed + j))
             dives += any(d > args.drop for d, _, _ in ls)
-            motif += any(d > args.drop and z < args.below and t > args.turn for d, z, t in ls)
+            if any(d > args.drop and z < args.below and t > args.turn for d, z, t in ls):
+                motif.append(j)
         kind = f"{g.preset or 'custom'}, {'loops' if g.loop else 'open'}"
-        print(f"  level {k} ({kind}): {dives} / {g.num_tracks} | {motif} / {g.num_tracks}")
+        print(f"  level {k} ({kind}): {dives} / {g.num_tracks} | {len(motif)} / {g.num_tracks}")
+        if replay is not None and motif:
+            counts, w = replay[0][first : first + g.num_tracks], replay[1][first : first + g.num_tracks]
+            rate = w / w.mean()  # 1: as often as a uniform draw within the level
+            for j in motif:
+                eps, wins = counts[j]
+                print(
+                    f"    course {j}: drawn {rate[j]:.2f}x uniform (level median {np.median(rate):.2f}x), "
+                    f"decayed episodes {eps:.1f}, successes {wins:.1f}"
+                )
+        first += g.num_tracks
     for spec in args.track:
         print(f"{spec}: legs as (drop m, gate height m, next turn deg):")
         for d, z, t in legs(load_track(spec)):

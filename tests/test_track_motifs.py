@@ -1,0 +1,65 @@
+"""bench/track_motifs.py --checkpoint: the replay's draw rate of each motif course, by hand."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from warpquad.tasks import load_task_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("track_motifs", ROOT / "bench" / "track_motifs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(bench, monkeypatch, capsys, *args: str) -> str:
+    monkeypatch.setattr(sys, "argv", ["track_motifs.py", *args])
+    bench.main()
+    return capsys.readouterr().out
+
+
+def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, monkeypatch, capsys):
+    bench = _bench()
+    cfg = load_task_config("race_random_plane", [])
+    levels = cfg.race.generator
+    # The motif courses of level 6 (split_s scale), found here as the script does.
+    g = levels[6]
+    motif = [
+        j
+        for j in range(g.num_tracks)
+        if any(d > 2.0 and z < 1.4 and t > 120.0 for d, z, t in bench.legs(bench.generate_track(g, g.seed + j)))
+    ]
+    assert motif, "level 6 holds split_s's first leg"
+    first = sum(level.num_tracks for level in levels[:6])
+    total = sum(level.num_tracks for level in levels)
+    counts = np.tile([10.0, 10.0], (total, 1))  # every course flown 10 times and passed 10 times
+    counts[first + motif[0]] = [10.0, 0.0]  # but the first motif course: failed every time
+    curriculum = {"curriculum": {"track_counts": counts.tolist()}}
+    ckpt = {"actor_state_dict": {}, "config": dataclasses.asdict(cfg), "env_state": curriculum}
+    torch.save(ckpt, tmp_path / "model_0.pt")
+    out = _run(bench, monkeypatch, capsys, "--checkpoint", str(tmp_path / "model_0.pt"))
+    # Laplace-smoothed failure rate + the floor: (10 - 0 + 1) / 12 + 0.1 failed, 1 / 12 + 0.1 solved.
+    failed, solved = 11 / 12 + 0.1, 1 / 12 + 0.1
+    mean = (failed + solved * (g.num_tracks - 1)) / g.num_tracks
+    assert f"course {motif[0]}: drawn {failed / mean:.2f}x uniform (level median {solved / mean:.2f}x)" in out
+    for j in motif[1:]:
+        assert f"course {j}: drawn {solved / mean:.2f}x uniform" in out
+
+
+def test_a_uniform_run_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    bench = _bench()
+    cfg = load_task_config("race_random_plane", ["race.track_sampling=uniform"])
+    torch.save({"actor_state_dict": {}, "config": dataclasses.asdict(cfg), "env_state": {}}, tmp_path / "model_0.pt")
+    with pytest.raises(SystemExit, match="not a run with race.track_sampling=failures"):
+        _run(bench, monkeypatch, capsys, "--checkpoint", str(tmp_path / "model_0.pt"))
