@@ -17,11 +17,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from warpquad.cli import fail
 from warpquad.curriculum import failure_weights
+from warpquad.errors import CheckpointError, ConfigError
 from warpquad.tasks import load_task_config
 from warpquad.trackgen import generate_track
 from warpquad.tracks import Track, load_track
@@ -44,7 +47,17 @@ def legs(track: Track) -> list[tuple[float, float, float]]:
     return out
 
 
-def main() -> None:
+def replay_counts(checkpoint: str) -> tuple[list, np.ndarray, np.ndarray]:
+    """A hard-example replay run's levels, decayed per-course counts and draw weights."""
+    ckpt = load_checkpoint(Path(checkpoint))
+    cfg = checkpoint_config(Path(checkpoint), ckpt)
+    if cfg.race.track_sampling != "failures":
+        raise ConfigError(f"{checkpoint}: not a run with race.track_sampling=failures")
+    counts = np.asarray(ckpt["env_state"]["curriculum"]["track_counts"])
+    return cfg.race.generator, counts, failure_weights(counts, cfg.race.track_floor)
+
+
+def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="race_random_plane")
     p.add_argument("--track", action="append", default=[], help="a named track or YAML file to list")
@@ -52,18 +65,16 @@ def main() -> None:
     p.add_argument("--below", type=float, default=1.4, help="m")
     p.add_argument("--turn", type=float, default=120.0, help="deg")
     p.add_argument("--checkpoint", help="a hard-example replay run's checkpoint: its draw rate of each motif course")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     replay = None
-    if args.checkpoint:
-        ckpt = load_checkpoint(Path(args.checkpoint))
-        cfg = checkpoint_config(Path(args.checkpoint), ckpt)
-        if cfg.race.track_sampling != "failures":
-            raise SystemExit(f"{args.checkpoint}: not a run with race.track_sampling=failures")
-        levels = cfg.race.generator
-        counts = np.asarray(ckpt["env_state"]["curriculum"]["track_counts"])
-        replay = (counts, failure_weights(counts, cfg.race.track_floor))
-    else:
-        levels = load_task_config(args.task, []).race.generator
+    try:
+        if args.checkpoint:
+            levels, counts, weights = replay_counts(args.checkpoint)
+            replay = (counts, weights)
+        else:
+            levels = load_task_config(args.task, []).race.generator
+    except (ConfigError, CheckpointError) as e:
+        return fail(e)
     motif_name = f"... into a gate below {args.below} m, then a turn > {args.turn} deg"
     print(f"{args.checkpoint or args.task}: courses with a dive > {args.drop} m | {motif_name}")
     first = 0  # the level's first course in the run's track list
@@ -90,7 +101,8 @@ def main() -> None:
         print(f"{spec}: legs as (drop m, gate height m, next turn deg):")
         for d, z, t in legs(load_track(spec)):
             print(f"  {d:6.2f} {z:6.2f} {t:7.1f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

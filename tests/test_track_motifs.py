@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +22,7 @@ def _bench():
     return mod
 
 
-def _run(bench, monkeypatch, capsys, *args: str) -> str:
-    monkeypatch.setattr(sys, "argv", ["track_motifs.py", *args])
-    bench.main()
-    return capsys.readouterr().out
-
-
-def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, monkeypatch, capsys):
+def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, capsys):
     bench = _bench()
     cfg = load_task_config("race_random_plane", [])
     levels = cfg.race.generator
@@ -48,7 +41,8 @@ def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, monkeypatch, capsy
     curriculum = {"curriculum": {"track_counts": counts.tolist()}}
     ckpt = {"actor_state_dict": {}, "config": dataclasses.asdict(cfg), "env_state": curriculum}
     torch.save(ckpt, tmp_path / "model_0.pt")
-    out = _run(bench, monkeypatch, capsys, "--checkpoint", str(tmp_path / "model_0.pt"))
+    assert bench.main(["--checkpoint", str(tmp_path / "model_0.pt")]) == 0
+    out = capsys.readouterr().out
     # Laplace-smoothed failure rate + the floor: (10 - 0 + 1) / 12 + 0.1 failed, 1 / 12 + 0.1 solved.
     failed, solved = 11 / 12 + 0.1, 1 / 12 + 0.1
     mean = (failed + solved * (g.num_tracks - 1)) / g.num_tracks
@@ -57,9 +51,14 @@ def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, monkeypatch, capsy
         assert f"course {j}: drawn {solved / mean:.2f}x uniform" in out
 
 
-def test_a_uniform_run_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("case", ["uniform", "missing"])
+def test_bad_checkpoints_are_one_line_errors(tmp_path, capsys, case):
     bench = _bench()
-    cfg = load_task_config("race_random_plane", ["race.track_sampling=uniform"])
-    torch.save({"actor_state_dict": {}, "config": dataclasses.asdict(cfg), "env_state": {}}, tmp_path / "model_0.pt")
-    with pytest.raises(SystemExit, match="not a run with race.track_sampling=failures"):
-        _run(bench, monkeypatch, capsys, "--checkpoint", str(tmp_path / "model_0.pt"))
+    path = tmp_path / "model_0.pt"
+    if case == "uniform":
+        cfg = load_task_config("race_random_plane", ["race.track_sampling=uniform"])
+        torch.save({"actor_state_dict": {}, "config": dataclasses.asdict(cfg), "env_state": {}}, path)
+    assert bench.main(["--checkpoint", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    needle = "not a run with race.track_sampling=failures" if case == "uniform" else "checkpoint not found"
+    assert needle in err and len(err.splitlines()) == 1, err
