@@ -7,7 +7,6 @@ between two policies, to check the specialist ratio against independent evaluati
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 from pathlib import Path
@@ -17,6 +16,7 @@ import pytest
 import torch
 
 import warpquad.evaluation as evaluation
+from tests.scripts import load_script
 from warpquad.errors import ConfigError
 from warpquad.evaluation import evaluate, evaluate_tracks, expand_tracks, lap_ratio
 from warpquad.schema import to_dict
@@ -80,10 +80,7 @@ def drops(tmp_path_factory) -> Path:
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("track_eval", ROOT / "bench" / "track_eval.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/track_eval.py")
 
 
 def test_a_folder_expands_to_its_track_files_sorted(tmp_path, drops):

@@ -3,23 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from tests.scripts import load_script
 from warpquad.tasks import load_task_config
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("track_motifs", ROOT / "bench" / "track_motifs.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/track_motifs.py")
 
 
 def test_draw_rate_of_a_failed_motif_course_by_hand(tmp_path, capsys):
