@@ -35,10 +35,12 @@ race:
     # race_random's level 3: loops at split_s scale (1.5 m gates, split-S pairs), each take-off 3-8 m
     # from gate 0 and within 45 deg of its axis (split_s's stands 7.1 m out, 31 deg off): with starts
     # straight behind gate 0, no seed of three flew the split-S from its start pose; with these, two.
+    # Every turn sharper than 100 deg is entered in a dive from a higher gate (split_s's first leg):
+    # with replay, the split-S was flown on 3 seeds of 3 (H200), against 1 of 3 without the dives.
     - {num_tracks: 256, seed: 30000, loop: true, n_gates: [6, 9], min_spacing: 4.0, max_spacing: 13.5,
        height_range: [0.8, 4.0], max_turn: 2.6, max_climb: 0.4, gate_size: [1.5, 1.5],
        split_s_prob: 0.3, split_s_drop: 1.98, min_clearance: 3.0, start_distance: 3.0, world_margin: 3.0,
-       start_distance_max: 8.0, start_bearing_deg: 45.0}
+       start_distance_max: 8.0, start_bearing_deg: 45.0, dive_prob: 1.0, dive_turn_deg: 100.0}
     # 40 m courses, 1.0-1.5 m gates, climbs and dives to a gate just off the floor.
     - {preset: course40, num_tracks: 256, seed: 80000, loop: false}
 reward:
