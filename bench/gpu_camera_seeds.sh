@@ -16,7 +16,7 @@ mkdir -p "$out" "$runs"
 export PYTHONUNBUFFERED=1
 progress() {  # the last PPO iteration line of each run
   for s in 0 1 2; do
-    printf 'seed %s: %s\n' "$s" "$(grep -a 'Learning iteration' "$runs/train_$s.log" 2>/dev/null | tail -1)"
+    printf 'seed %s: %s\n' "$s" "$(grep -a '^it ' "$runs/train_$s.log" 2>/dev/null | tail -1)"
     tail -3 "$runs/train_$s.log" 2>/dev/null
   done
 }
