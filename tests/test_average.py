@@ -5,19 +5,16 @@ The reference is the mean of state dicts recorded after each iteration by the te
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 
+from tests.scripts import load_script
 from warpquad.errors import ConfigError
 from warpquad.playback import load_policy
 from warpquad.tasks import load_task_config
 from warpquad.training import Trainer, load_checkpoint
 from warpquad.training.average import COUNT_KEY, TRAINED_ACTOR_KEY, ActorAverage
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = ["num_envs=16", "runner.num_steps_per_env=8", "runner.max_iterations=4"]
 
 
@@ -86,9 +83,7 @@ def test_checkpoints_fly_the_average_and_resume_trains_the_iterate(tmp_path):
 
     # bench/average_checkpoints.py, after the fact: model_2 (the mean of one iterate: iteration 2)
     # and the resumed model_3 (its own mean of iterations 2 and 3) -> (3 * it2 + it3) / 4.
-    spec = importlib.util.spec_from_file_location("average_checkpoints", ROOT / "bench" / "average_checkpoints.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("bench/average_checkpoints.py")
     out = tmp_path / "mean.pt"
     assert bench.main(["--out", str(out), str(run / "model_2.pt"), str(run / "model_3.pt")]) == 0
     post = load_checkpoint(out)

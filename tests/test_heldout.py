@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from tests.scripts import load_script
 from warpquad.errors import ConfigError
 from warpquad.schema import from_dict
 from warpquad.tasks import load_task_config
@@ -16,15 +13,9 @@ from warpquad.tasks.race.config import TrackGeneratorConfig
 from warpquad.trackgen import PRESETS, limit_violation, track_limits_report
 from warpquad.tracks import load_track
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def _make_heldout():
-    spec = importlib.util.spec_from_file_location("make_heldout", ROOT / "bench" / "make_heldout.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["make_heldout"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/make_heldout.py", register=True)
 
 
 def test_preset_level_takes_the_preset_and_the_keys_it_sets() -> None:

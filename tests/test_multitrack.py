@@ -4,16 +4,15 @@ race_random task, single-track evaluation of a multi-track policy, and T = 1 as 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 import warpquad
+from tests.scripts import load_script
 from warpquad.curriculum import TRACK_DECAY, Curriculum, progress_weights
 from warpquad.errors import ConfigError
 from warpquad.tasks import load_task_config
@@ -22,7 +21,6 @@ from warpquad.tracks import load_track
 from warpquad.training import Trainer
 from warpquad.training.report import scalar_tag
 
-ROOT = Path(__file__).resolve().parent.parent
 LEVEL = [1.0, 0.0, 0.0, 0.0]
 
 
@@ -533,10 +531,7 @@ def test_race_random_covers_circle_and_split_s_like_layouts():
 
 
 def _play_module():
-    spec = importlib.util.spec_from_file_location("play", ROOT / "play.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("play.py")
 
 
 def test_play_evaluates_a_multitrack_checkpoint_on_one_track(tmp_path, capsys):

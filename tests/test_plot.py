@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.scripts import load_script
 from warpquad.lapplot import plot_lap
 from warpquad.tasks import load_task_config
 from warpquad.tracks import Gate, Track
 from warpquad.training import Trainer
 
-ROOT = Path(__file__).resolve().parent.parent
-
 
 def _play_module():
-    spec = importlib.util.spec_from_file_location("play", ROOT / "play.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("play.py")
 
 
 @pytest.fixture(scope="module")
