@@ -25,7 +25,7 @@ last_ckpt() { ls "$root/$1"/*/*/model_*.pt 2>/dev/null | sort -V | tail -1; }
 progress() {
   for n in $(names); do
     printf '%s: %s | %s\n' "$n" "$(grep -a '^it ' "$root/$n.log" 2>/dev/null | tail -1 | tr -s ' ')" \
-      "$(grep -a -E 'Total time|Iteration time|Traceback|Error' "$root/$n.log" 2>/dev/null | tail -2 | tr -s ' ' | tr '\n' ' ')"
+      "$(grep -a -E '^done:|Traceback|Error' "$root/$n.log" 2>/dev/null | tail -2 | tr -s ' ' | tr '\n' ' ')"
   done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
