@@ -66,11 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--turn", type=float, default=120.0, help="deg")
     p.add_argument("--checkpoint", help="a hard-example replay run's checkpoint: its draw rate of each motif course")
     args = p.parse_args(argv)
-    replay = None
+    counts = weights = None  # a replay run's, with --checkpoint
     try:
         if args.checkpoint:
             levels, counts, weights = replay_counts(args.checkpoint)
-            replay = (counts, weights)
         else:
             levels = load_task_config(args.task, []).race.generator
     except (ConfigError, CheckpointError) as e:
@@ -87,11 +86,11 @@ def main(argv: list[str] | None = None) -> int:
                 motif.append(j)
         kind = f"{g.preset or 'custom'}, {'loops' if g.loop else 'open'}"
         print(f"  level {k} ({kind}): {dives} / {g.num_tracks} | {len(motif)} / {g.num_tracks}")
-        if replay is not None and motif:
-            counts, w = replay[0][first : first + g.num_tracks], replay[1][first : first + g.num_tracks]
+        if counts is not None and motif:
+            w = weights[first : first + g.num_tracks]
             rate = w / w.mean()  # 1: as often as a uniform draw within the level
             for j in motif:
-                eps, wins = counts[j]
+                eps, wins = counts[first + j]
                 print(
                     f"    course {j}: drawn {rate[j]:.2f}x uniform (level median {np.median(rate):.2f}x), "
                     f"decayed episodes {eps:.1f}, successes {wins:.1f}"
