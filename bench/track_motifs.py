@@ -1,10 +1,12 @@
 """How often a task's generated courses hold a motif of a named track: a dive into a low gate
 followed by a sharp turn (split_s's first leg drops 2.63 m over 12 m to a gate 1.05 m up, then
-turns 128 degrees into a hairpin).
+turns 128 degrees into a hairpin), a split-S pair, or a small gate met far off its axis (the held-out
+misses of issue 25).
 
-Per training level, prints how many of its courses have a leg that drops more than --drop, and
-how many have one that drops more than --drop to a gate below --below and then turns more than
---turn degrees; then the legs of each --track, for comparison. With --checkpoint (a run with
+Per training level, prints how many of its courses have a leg that drops more than --drop, how
+many have one that drops more than --drop to a gate below --below and then turns more than --turn
+degrees, how many hold a split-S pair (two gates one above the other), and how many have a gate of
+at most --small m met more than --off degrees off its axis; then the same of each --track. With --checkpoint (a run with
 `race.track_sampling: failures`), also how often that run's hard-example replay draws each motif
 course at the checkpoint, relative to drawing its level's courses alike.
 
@@ -47,6 +49,32 @@ def legs(track: Track) -> list[tuple[float, float, float]]:
     return out
 
 
+def split_s_pairs(track: Track) -> int:
+    """Legs between two gates that stand one above the other (a split-S's dive)."""
+    pos = np.array([g.position for g in track.gates])
+    n = len(pos)
+    return sum(bool(np.allclose(pos[i, :2], pos[(i + 1) % n, :2])) for i in range(n if track.loop else n - 1))
+
+
+def off_axis(track: Track) -> list[tuple[float, float]]:
+    """(angle deg, opening width m) of every gate reached by a leg from the previous gate (a loop's
+    gate 0 too), other than a split-S pair's dive: the angle in the horizontal plane between the
+    leg's heading and the gate's axis (its local x, the direction of travel through it)."""
+    pos = np.array([g.position for g in track.gates])
+    n = len(pos)
+    out = []
+    for i in range(1, n + 1 if track.loop else n):
+        a, b = pos[i - 1], pos[i % n]
+        if np.allclose(a[:2], b[:2]):
+            continue
+        w, x, y, z = track.gates[i % n].quat  # MuJoCo's order
+        axis = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))  # heading of the rotated x axis
+        heading = math.atan2(b[1] - a[1], b[0] - a[0])
+        off = abs((axis - heading + math.pi) % (2 * math.pi) - math.pi)
+        out.append((math.degrees(off), float(track.gates[i % n].size[0])))
+    return out
+
+
 def replay_counts(checkpoint: str) -> tuple[list, np.ndarray, np.ndarray]:
     """A hard-example replay run's levels, decayed per-course counts and draw weights."""
     ckpt = load_checkpoint(Path(checkpoint))
@@ -64,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--drop", type=float, default=2.0, help="m")
     p.add_argument("--below", type=float, default=1.4, help="m")
     p.add_argument("--turn", type=float, default=120.0, help="deg")
+    p.add_argument("--small", type=float, default=0.7, help="m: the widest opening that counts as small")
+    p.add_argument("--off", type=float, default=50.0, help="deg off the gate's axis")
     p.add_argument("--checkpoint", help="a hard-example replay run's checkpoint: its draw rate of each motif course")
     args = p.parse_args(argv)
     counts = weights = None  # a replay run's, with --checkpoint
@@ -75,17 +105,23 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, CheckpointError) as e:
         return fail(e)
     motif_name = f"... into a gate below {args.below} m, then a turn > {args.turn} deg"
-    print(f"{args.checkpoint or args.task}: courses with a dive > {args.drop} m | {motif_name}")
+    off_name = f"a gate <= {args.small} m met > {args.off} deg off its axis"
+    head = f"{args.checkpoint or args.task}: courses with a dive > {args.drop} m | {motif_name}"
+    print(f"{head} | a split-S | {off_name}")
     first = 0  # the level's first course in the run's track list
     for k, g in enumerate(levels):
-        dives, motif = 0, []
+        dives, splits, offs, motif = 0, 0, 0, []
         for j in range(g.num_tracks):
-            ls = legs(generate_track(g, g.seed + j))
+            track = generate_track(g, g.seed + j)
+            ls = legs(track)
             dives += any(d > args.drop for d, _, _ in ls)
+            splits += split_s_pairs(track) > 0
+            offs += any(a > args.off and width <= args.small for a, width in off_axis(track))
             if any(d > args.drop and z < args.below and t > args.turn for d, z, t in ls):
                 motif.append(j)
         kind = f"{g.preset or 'custom'}, {'loops' if g.loop else 'open'}"
-        print(f"  level {k} ({kind}): {dives} / {g.num_tracks} | {len(motif)} / {g.num_tracks}")
+        n = g.num_tracks
+        print(f"  level {k} ({kind}): {dives} / {n} | {len(motif)} / {n} | {splits} / {n} | {offs} / {n}")
         if counts is not None and motif:
             w = weights[first : first + g.num_tracks]
             rate = w / w.mean()  # 1: as often as a uniform draw within the level
@@ -97,9 +133,13 @@ def main(argv: list[str] | None = None) -> int:
                 )
         first += g.num_tracks
     for spec in args.track:
+        track = load_track(spec)
         print(f"{spec}: legs as (drop m, gate height m, next turn deg):")
-        for d, z, t in legs(load_track(spec)):
+        for d, z, t in legs(track):
             print(f"  {d:6.2f} {z:6.2f} {t:7.1f}")
+        worst = max(off_axis(track), default=(0.0, 0.0))
+        far = f"{worst[0]:.0f} deg ({worst[1]:.2f} m gate)"
+        print(f"  split-S pairs {split_s_pairs(track)}; farthest off a gate's axis: {far}")
     return 0
 
 

@@ -56,3 +56,28 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path, capsys, case):
     err = capsys.readouterr().err.strip()
     needle = "not a run with race.track_sampling=failures" if case == "uniform" else "checkpoint not found"
     assert needle in err and len(err.splitlines()) == 1, err
+
+
+def test_split_s_pairs_and_off_axis_gates_of_a_hand_made_course():
+    bench = _bench()
+    from warpquad.tracks import Gate, Track
+
+    def yaw(deg: float) -> list[float]:
+        h = np.radians(deg) / 2
+        return [float(np.cos(h)), 0.0, 0.0, float(np.sin(h))]  # w, x, y, z
+
+    gates = [
+        Gate([0.0, 0.0, 2.0], yaw(0.0), [1.0, 1.0]),
+        Gate([4.0, 0.0, 2.0], yaw(60.0), [0.5, 0.5]),  # met along +x: 60 deg off
+        Gate([4.0, 4.0, 3.0], yaw(90.0), [1.0, 1.0]),  # met along +y: on its axis
+        Gate([4.0, 4.0, 1.0], yaw(-90.0), [1.0, 1.0]),  # the dive of a split-S pair: not counted
+    ]
+    course = Track(gates, loop=False)
+    assert bench.split_s_pairs(course) == 1
+    got = bench.off_axis(course)
+    assert [w for _, w in got] == [0.5, 1.0]
+    assert np.allclose([a for a, _ in got], [60.0, 0.0], atol=1e-6)
+    # Closed, the leg back to gate 0 heads -135 deg, 135 deg off its axis (0 deg).
+    loop = Track(gates, loop=True)
+    assert np.allclose([a for a, _ in bench.off_axis(loop)], [60.0, 0.0, 135.0], atol=1e-6)
+    assert bench.split_s_pairs(loop) == 1
