@@ -6,7 +6,8 @@ misses of issue 25).
 Per training level, prints how many of its courses have a leg that drops more than --drop, how
 many have one that drops more than --drop to a gate below --below and then turns more than --turn
 degrees, how many hold a split-S pair (two gates one above the other), and how many have a gate of
-at most --small m met more than --off degrees off its axis; then the same of each --track. With --checkpoint (a run with
+at most --small m met more than --off degrees off its axis. Then, for each --track, its legs, its
+split-S pairs and the gate met farthest off its axis. With --checkpoint (a run with
 `race.track_sampling: failures`), also how often that run's hard-example replay draws each motif
 course at the checkpoint, relative to drawing its level's courses alike.
 

@@ -10,6 +10,7 @@ import torch
 
 from tests.scripts import load_script
 from warpquad.tasks import load_task_config
+from warpquad.tracks import Gate, Track
 
 
 def _bench():
@@ -60,7 +61,6 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path, capsys, case):
 
 def test_split_s_pairs_and_off_axis_gates_of_a_hand_made_course():
     bench = _bench()
-    from warpquad.tracks import Gate, Track
 
     def yaw(deg: float) -> list[float]:
         h = np.radians(deg) / 2
