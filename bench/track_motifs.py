@@ -29,7 +29,7 @@ from warpquad.cli import fail
 from warpquad.curriculum import failure_weights
 from warpquad.errors import CheckpointError, ConfigError
 from warpquad.tasks import load_task_config
-from warpquad.trackgen import generate_track
+from warpquad.trackgen import generate_track, split_s_pairs
 from warpquad.tracks import Track, load_track
 from warpquad.training import checkpoint_config, load_checkpoint
 
@@ -50,24 +50,18 @@ def legs(track: Track) -> list[tuple[float, float, float]]:
     return out
 
 
-def split_s_pairs(track: Track) -> int:
-    """Legs between two gates that stand one above the other (a split-S's dive)."""
-    pos = np.array([g.position for g in track.gates])
-    n = len(pos)
-    return sum(bool(np.allclose(pos[i, :2], pos[(i + 1) % n, :2])) for i in range(n if track.loop else n - 1))
-
-
 def off_axis(track: Track) -> list[tuple[float, float]]:
     """(angle deg, opening width m) of every gate reached by a leg from the previous gate (a loop's
     gate 0 too), other than a split-S pair's dive: the angle in the horizontal plane between the
     leg's heading and the gate's axis (its local x, the direction of travel through it)."""
     pos = np.array([g.position for g in track.gates])
     n = len(pos)
+    dives = set(split_s_pairs(track))
     out = []
     for i in range(1, n + 1 if track.loop else n):
-        a, b = pos[i - 1], pos[i % n]
-        if np.allclose(a[:2], b[:2]):
+        if (i - 1, i % n) in dives:
             continue
+        a, b = pos[i - 1], pos[i % n]
         w, x, y, z = track.gates[i % n].quat  # MuJoCo's order
         axis = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))  # heading of the rotated x axis
         heading = math.atan2(b[1] - a[1], b[0] - a[0])
@@ -116,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             track = generate_track(g, g.seed + j)
             ls = legs(track)
             dives += any(d > args.drop for d, _, _ in ls)
-            splits += split_s_pairs(track) > 0
+            splits += bool(split_s_pairs(track))
             offs += any(a > args.off and width <= args.small for a, width in off_axis(track))
             if any(d > args.drop and z < args.below and t > args.turn for d, z, t in ls):
                 motif.append(j)
@@ -140,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {d:6.2f} {z:6.2f} {t:7.1f}")
         worst = max(off_axis(track), default=(0.0, 0.0))
         far = f"{worst[0]:.0f} deg ({worst[1]:.2f} m gate)"
-        print(f"  split-S pairs {split_s_pairs(track)}; farthest off a gate's axis: {far}")
+        print(f"  split-S pairs {len(split_s_pairs(track))}; farthest off a gate's axis: {far}")
     return 0
 
 

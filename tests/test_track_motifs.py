@@ -73,11 +73,11 @@ def test_split_s_pairs_and_off_axis_gates_of_a_hand_made_course():
         Gate([4.0, 4.0, 1.0], yaw(-90.0), [1.0, 1.0]),  # the dive of a split-S pair: not counted
     ]
     course = Track(gates, loop=False)
-    assert bench.split_s_pairs(course) == 1
+    assert bench.split_s_pairs(course) == [(2, 3)]
     got = bench.off_axis(course)
     assert [w for _, w in got] == [0.5, 1.0]
     assert np.allclose([a for a, _ in got], [60.0, 0.0], atol=1e-6)
     # Closed, the leg back to gate 0 heads -135 deg, 135 deg off its axis (0 deg).
     loop = Track(gates, loop=True)
     assert np.allclose([a for a, _ in bench.off_axis(loop)], [60.0, 0.0, 135.0], atol=1e-6)
-    assert bench.split_s_pairs(loop) == 1
+    assert bench.split_s_pairs(loop) == [(2, 3)]
