@@ -29,7 +29,7 @@ progress() {
   done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
-running() { pgrep -f "train.py --task" > /dev/null; }
+running() { pgrep -f -- "--log-dir $root/" > /dev/null; }  # this batch's runs only
 watch_until() {
   while running && (( $(date -u +%s) < $1 )); do sleep 15; progress > "$out/progress.txt"; done
   progress > "$out/progress.txt"; date -u >> "$out/progress.txt"
@@ -59,7 +59,7 @@ watch)
   ;;
 collect)
   watch_until "$deadline"
-  pkill -INT -f "train.py --task"
+  pkill -INT -f -- "--log-dir $root/"  # another batch (another RUNS) keeps training
   while running; do sleep 2; done
   echo "trainings ended $(( $(date -u +%s) - $(cat "$root/t0") )) s after their start" >> "$out/progress.txt"
   for n in $(names); do
