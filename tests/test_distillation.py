@@ -72,6 +72,30 @@ def test_shuffled_minibatches_learn_the_teachers_actions(tmp_path, teacher) -> N
     assert loss[0] > 0.05 and sum(loss[-2:]) / 2 < 0.6 * loss[0], loss
 
 
+def test_the_aggregated_dataset_keeps_the_last_rollouts(tmp_path, teacher) -> None:
+    tr = _student(tmp_path, teacher, "distillation.num_mini_batches=4", "distillation.dataset_rollouts=2")
+    seen: list[torch.Tensor] = []
+    update = tr.alg.update
+
+    def recording_update() -> dict[str, float]:
+        seen.append(tr.alg.storage.privileged_actions.flatten(0, 1).clone())
+        return update()
+
+    tr.alg.update = recording_update
+    tr.learn(5)
+    assert len(seen) == 5 and not torch.equal(seen[-1], seen[-2])
+    # The ring holds the last two rollouts' labels (the teacher's actions), whatever their slots.
+    kept = tr.alg._data_target
+    assert kept is not None and kept.shape == (2, *seen[-1].shape)
+    assert {0, 1} == {next(i for i in range(2) if torch.equal(kept[i], s)) for s in seen[-2:]}
+    # Their observations are kept beside them: the teacher's actions on them are the labels.
+    with torch.inference_mode():
+        for i in range(2):
+            torch.testing.assert_close(tr.alg.teacher(tr.alg._data_obs[i]), kept[i])
+    loss = [h["loss_behavior"] for h in tr.history]
+    assert loss[0] > 0.05 and loss[-1] < 0.8 * loss[0], loss
+
+
 def test_the_teacher_flies_first_then_a_mixture_then_the_student(tmp_path, teacher) -> None:
     tr = _student(tmp_path, teacher, "distillation.teacher_iterations=2", "runner.max_iterations=1")
     obs = tr.env.get_observations()
@@ -119,3 +143,5 @@ def test_distillation_config_errors_name_the_key(teacher) -> None:
         load_task_config("race_circle_camera", ["distillation.learning_rate=0"])
     with pytest.raises(ConfigError, match="distillation.teacher_iterations"):
         load_task_config("race_circle_camera", ["distillation.teacher_iterations=-1"])
+    with pytest.raises(ConfigError, match="distillation.dataset_rollouts.*num_mini_batches"):
+        load_task_config("race_circle_camera", ["distillation.dataset_rollouts=4"])

@@ -213,6 +213,10 @@ class DistillationConfig:
     """DAgger's mixture: at iteration i < this, each env flies the teacher's action at each step with
     probability 1 - i / this (the student's otherwise), so that the first rollouts are whole laps
     instead of the untrained student's crashes; 0: the student flies from the start."""
+    dataset_rollouts: int = 1
+    """DAgger's aggregated dataset: the update draws its shuffled minibatches from the last N
+    rollouts, not the latest alone, so that what the student learnt on the teacher-led flights is
+    not overwritten by its own short ones; 1: the latest rollout. Needs num_mini_batches > 0."""
 
     def __post_init__(self) -> None:
         require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
@@ -220,6 +224,12 @@ class DistillationConfig:
         require(self.learning_rate > 0, "learning_rate", "must be > 0")
         require(self.num_mini_batches >= 0, "num_mini_batches", "must be >= 0")
         require(self.teacher_iterations >= 0, "teacher_iterations", "must be >= 0")
+        require(self.dataset_rollouts >= 1, "dataset_rollouts", "must be >= 1")
+        require(
+            self.dataset_rollouts == 1 or self.num_mini_batches > 0,
+            "dataset_rollouts",
+            "needs shuffled minibatches (distillation.num_mini_batches > 0)",
+        )
 
 
 @dataclass

@@ -70,10 +70,23 @@ class Distill(Distillation):
     the one that flies in play.py.
     """
 
-    def __init__(self, *args: Any, num_mini_batches: int = 0, teacher_iterations: int = 0, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        *args: Any,
+        num_mini_batches: int = 0,
+        teacher_iterations: int = 0,
+        dataset_rollouts: int = 1,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.num_mini_batches = num_mini_batches
         self.teacher_iterations = teacher_iterations
+        self.dataset_rollouts = dataset_rollouts
+        # DAgger's aggregated dataset: the last `dataset_rollouts` rollouts (observations and the
+        # teacher's actions), a ring allocated at the first update; not checkpointed.
+        self._data_obs: TensorDict | None = None
+        self._data_target: torch.Tensor | None = None
+        self._data_filled = 0
 
     def teacher_share(self) -> float:
         """The probability that an env flies the teacher's action this iteration (DAgger's beta)."""
@@ -100,10 +113,15 @@ class Distill(Distillation):
         self.num_updates += 1
         obs = self.storage.observations.flatten(0, 1)
         target = self.storage.privileged_actions.flatten(0, 1)
-        size = target.shape[0] // self.num_mini_batches
+        rollout, current = target.shape[0], obs
+        if self.dataset_rollouts > 1:
+            obs, target = self._aggregate(obs, target)
+        size = rollout // self.num_mini_batches
         total = torch.zeros((), device=target.device)
         for _ in range(self.num_learning_epochs):
-            order = torch.randperm(target.shape[0], device=target.device)
+            # One rollout's worth of samples per epoch, drawn from every kept rollout: the same
+            # gradient steps as without the dataset.
+            order = torch.randperm(target.shape[0], device=target.device)[:rollout]
             for k in range(self.num_mini_batches):
                 idx = order[k * size : (k + 1) * size]
                 loss = self.loss_fn(self.student(obs[idx]), target[idx])
@@ -115,9 +133,23 @@ class Distill(Distillation):
                     nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
                 self.optimizer.step()
                 total += loss.detach()
-        self.student.update_normalization(obs)
+        self.student.update_normalization(current)
         self.storage.clear()
         return {"behavior": float(total) / (self.num_learning_epochs * self.num_mini_batches)}
+
+    def _aggregate(self, obs: TensorDict, target: torch.Tensor) -> tuple[TensorDict, torch.Tensor]:
+        """Write this rollout over the oldest one kept; the kept rollouts, flattened."""
+        k = self.dataset_rollouts
+        if self._data_obs is None:
+            self._data_obs = obs.unsqueeze(0).expand(k, *obs.shape).clone()
+            self._data_target = target.unsqueeze(0).expand(k, *target.shape).clone()
+        assert self._data_target is not None
+        slot = self.num_updates % k
+        self._data_obs[slot] = obs
+        self._data_target[slot] = target
+        self._data_filled = min(self._data_filled + 1, k)
+        n = self._data_filled
+        return self._data_obs[:n].flatten(0, 1), self._data_target[:n].flatten(0, 1)
 
 
 def teacher_config(cfg: TaskConfig) -> TaskConfig:
@@ -150,6 +182,7 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
                 "loss_type": d.loss_type,
                 "num_mini_batches": d.num_mini_batches,
                 "teacher_iterations": d.teacher_iterations,
+                "dataset_rollouts": d.dataset_rollouts,
             },
             "student": _actor_cfg(cfg),
             "teacher": _actor_cfg(teacher),
