@@ -216,7 +216,8 @@ class DistillationConfig:
     dataset_rollouts: int = 1
     """DAgger's aggregated dataset: the update draws its shuffled minibatches from the last N
     rollouts, not the latest alone, so that what the student learnt on the teacher-led flights is
-    not overwritten by its own short ones; 1: the latest rollout. Needs num_mini_batches > 0."""
+    not overwritten by its own short ones (8 did not stop race_circle_camera's student from
+    collapsing, BENCHMARKS.md); 1: the latest rollout. Needs num_mini_batches > 0."""
 
     def __post_init__(self) -> None:
         require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
