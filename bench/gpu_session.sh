@@ -30,9 +30,15 @@ progress() {
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
 running() { pgrep -f -- "--log-dir $root/" > /dev/null; }  # this batch's runs only
+# Each call brings back the logs and the newest checkpoint of every run, so a machine taken back
+# mid-run leaves something to evaluate.
+snapshot() {
+  (cd "$root" && { find . -type f ! -name '*.pt'; for n in $(names); do last_ckpt "$n" | sed "s|^$root/|./|"; done; } \
+    | tar czf "$out/partial.tgz" -T -) 2>/dev/null
+}
 watch_until() {
   while running && (( $(date -u +%s) < $1 )); do sleep 15; progress > "$out/progress.txt"; done
-  progress > "$out/progress.txt"; date -u >> "$out/progress.txt"
+  progress > "$out/progress.txt"; date -u >> "$out/progress.txt"; snapshot
 }
 deadline=${DEADLINE:-$(( $(date -u +%s) + 300 ))}
 
