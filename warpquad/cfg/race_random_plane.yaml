@@ -13,9 +13,9 @@ devices:
   # Not race_random's CPU setting (2,048 envs, 800 iterations, the compiled loss): measured there only.
   cpu: {num_envs: 4096, ppo.num_mini_batches: 16, ppo.compile_loss: false, runner.max_iterations: 600}
   # On a GPU samples are nearly free: 4x the envs, 1,000 iterations, crash -15 and the pass-margin
-  # reward fail 3.9 / 2.6 / 4.3% of their own courses (seeds 0-2, H100, about 10 minutes a run
-  # three side by side) against 6.9 / 10.5 / 7.5% for 4,096 envs and 600 iterations, fly circle laps at
-  # 0.97-0.99x the specialist's, and meet every bar on seeds 1 and 2 (BENCHMARKS.md, issue 25).
+  # reward fail 3.9 / 2.6 / 4.3% of their own courses (seeds 0-2, H100, about 10 minutes a run,
+  # three side by side) against 6.9 / 10.5 / 7.5% for 4,096 envs and 600 iterations, fly circle
+  # laps at 0.97-0.99x the specialist's, and meet every bar on seeds 1 and 2 (BENCHMARKS.md).
   cuda: {num_envs: 16384, runner.max_iterations: 1000, reward.crash: -15.0, reward.gate_centre: 2.0}
 race:
   gate_mode: plane
