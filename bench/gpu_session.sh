@@ -22,6 +22,7 @@ rrp2|race_random_plane|2|"}
 names() { echo "$spec" | cut -d'|' -f1; }
 field() { echo "$spec" | awk -F'|' -v n="$1" -v f="$2" '$1 == n {print $f}'; }
 last_ckpt() { ls "$root/$1"/*/*/model_*.pt 2>/dev/null | sort -V | tail -1; }
+last_ckpts() { for n in $(names); do last_ckpt "$n" | sed "s|^$root/||"; done; }  # relative to $root
 progress() {
   for n in $(names); do
     printf '%s: %s | %s\n' "$n" "$(grep -a '^it ' "$root/$n.log" 2>/dev/null | tail -1 | tr -s ' ')" \
@@ -30,15 +31,14 @@ progress() {
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
 running() { pgrep -f -- "--log-dir $root/" > /dev/null; }  # this batch's runs only
-# Each call brings back the logs and the newest checkpoint of every run, so a machine taken back
-# mid-run leaves something to evaluate.
+# The start and watch calls bring back the logs and the newest checkpoint of every run, so a
+# machine taken back mid-run leaves something to evaluate (collect packs its own, complete set).
 snapshot() {
-  (cd "$root" && { find . -type f ! -name '*.pt'; for n in $(names); do last_ckpt "$n" | sed "s|^$root/|./|"; done; } \
-    | tar czf "$out/partial.tgz" -T -) 2>/dev/null
+  (cd "$root" && { find . -type f ! -name '*.pt'; last_ckpts; } | tar czf "$out/partial.tgz" -T -) 2>/dev/null
 }
 watch_until() {
   while running && (( $(date -u +%s) < $1 )); do sleep 15; progress > "$out/progress.txt"; done
-  progress > "$out/progress.txt"; date -u >> "$out/progress.txt"; snapshot
+  progress > "$out/progress.txt"; date -u >> "$out/progress.txt"
 }
 deadline=${DEADLINE:-$(( $(date -u +%s) + 300 ))}
 
@@ -57,11 +57,11 @@ start)
     setsid nohup python train.py --task "$task" --device cuda --seed "$seed" --log-dir "$root/$n" $sets \
       > "$root/$n.log" 2>&1 < /dev/null &
   done
-  sleep 5; watch_until "$deadline"; cat "$out"/cost.txt "$out/progress.txt" 2>/dev/null
+  sleep 5; watch_until "$deadline"; snapshot; cat "$out"/cost.txt "$out/progress.txt" 2>/dev/null
   ;;
 watch)
   if [[ -n ${KILL:-} ]]; then pkill -INT -f -- "--log-dir $root/($KILL) "; fi
-  watch_until "$deadline"; cat "$out/progress.txt"
+  watch_until "$deadline"; snapshot; cat "$out/progress.txt"
   ;;
 collect)
   watch_until "$deadline"
@@ -88,7 +88,7 @@ collect)
   done
   wait
   (cd "$root" && tar czf "$out/runs.tgz" --exclude='*.pt' . && \
-    tar czf "$out/last_checkpoints.tgz" $(for n in $(names); do last_ckpt "$n" | sed "s|^$root/||"; done))
+    tar czf "$out/last_checkpoints.tgz" $(last_ckpts))
   cat "$out/progress.txt"; tail -n 3 "$root"/*.play.txt "$root"/*.random.txt "$root"/*.tracks.md
   ;;
 esac
