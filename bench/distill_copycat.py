@@ -4,7 +4,8 @@ The teacher (a state policy reading the camera env's critic group) flies (or, wi
 student`, the student); each step the student's deterministic action is scored against the
 teacher's (MSE) with the student's last-action slots as they are, zeroed, and shuffled across envs
 (the copycat problem), beside the baseline of copying the previous action. The student's MSE is
-also split by what its newest frame shows: no gate pixel at all ("blind"), or some ("sees").
+also split by what its newest frame shows: no gate pixel at all ("blind"), or some ("sees"); and
+the frame's lit pixels are counted (how large the gates appear on the flyer's path).
 
     python bench/distill_copycat.py --student RUN/model_49.pt --teacher TEACHER_RUN/model_149.pt
     python bench/distill_copycat.py --student RUN/model_99.pt --teacher TEACHER_RUN/model_149.pt --flyer student
@@ -34,7 +35,7 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
     last = slice(start, start + env.num_actions)
     sums = dict.fromkeys(("student", "zeroed", "shuffled", "copy"), 0.0)
     split = {"blind": [0.0, 0], "sees": [0.0, 0]}  # summed per-env MSE, env-steps
-    executed = []
+    executed, lit = [], []
     prev = torch.zeros(env.num_envs, env.num_actions)
     with torch.inference_mode():
         for _ in range(steps):
@@ -42,7 +43,9 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
             action = st.policy(obs)
             err = ((action - target) ** 2).mean(dim=1)
             sums["student"] += float(err.mean())
-            blind = obs["camera"][:, 0].flatten(1).amax(dim=1) <= 0.0  # the newest frame is empty
+            newest = obs["camera"][:, 0].flatten(1)
+            blind = newest.amax(dim=1) <= 0.0  # the newest frame is empty
+            lit.append((newest > 0.0).sum(dim=1))
             for key, mask in (("blind", blind), ("sees", ~blind)):
                 split[key][0] += float(err[mask].sum())
                 split[key][1] += int(mask.sum())
@@ -63,6 +66,9 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
         out[f"student_{key}"] = total / max(count, 1)
         out[f"share_{key}"] = count / (steps * num_envs)
     out["teacher_variance"] = float(torch.cat(executed).var(dim=0).mean())
+    lit_all = torch.cat(lit).float()
+    out["lit_px_median"] = float(lit_all.median())
+    out["share_lit_1_to_4"] = float(((lit_all > 0) & (lit_all < 5)).float().mean())
     return out
 
 

@@ -2,7 +2,7 @@
 # the split-S track, with race_splits_plane's reward.
 base: race_splits_plane
 devices:
-  # as race_circle_camera (not trained yet); a CNN actor takes rsl-rl's update, so no compiled loss
+  # as race_circle_camera; a CNN actor takes rsl-rl's update, so no compiled loss
   cpu: {num_envs: 1024, ppo.compile_loss: false, runner.max_iterations: 400}
 race:
   obs_acceleration: true
@@ -10,5 +10,8 @@ race:
 camera:
   enabled: true
 runner:
-  # Not trained yet: race_circle_camera's 900 (its seeds took off at 48-57M of 88.5M steps on a GPU).
+  # race_circle_camera's 900 (its seeds took off at 48-57M of 88.5M steps on a GPU). Here it does
+  # not fly: seeds 0-2 on an H200 end under one gate per random-start episode with 94-100% crashes
+  # (the state policy: 5.8 gates, 1-2%). At 32 x 24 pixels the next gate of an 8-14 m leg is one
+  # or two pixels wide for most of it (BENCHMARKS.md, issue 24).
   max_iterations: 900
