@@ -5,10 +5,12 @@ student`, the student); each step the student's deterministic action is scored a
 teacher's (MSE) with the student's last-action slots as they are, zeroed, and shuffled across envs
 (the copycat problem), beside the baseline of copying the previous action. The student's MSE is
 also split by what its newest frame shows: no gate pixel at all ("blind"), or some ("sees"); and
-the frame's lit pixels are counted (how large the gates appear on the flyer's path).
+the frame's lit pixels are counted (how large the gates appear on the flyer's path), and the
+blind steps are shared out by the gate being flown to.
 
     python bench/distill_copycat.py --student RUN/model_49.pt --teacher TEACHER_RUN/model_149.pt
     python bench/distill_copycat.py --student RUN/model_99.pt --teacher TEACHER_RUN/model_149.pt --flyer student
+    python bench/distill_copycat.py --student RUN/model_99.pt --teacher T/model_149.pt --set camera.fov_deg=150
 """
 
 from __future__ import annotations
@@ -23,9 +25,17 @@ from warpquad.observation import width
 from warpquad.playback import load_policy
 
 
-def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flyer: str = "teacher") -> dict[str, float]:
+def score(
+    student: str,
+    teacher: str,
+    num_envs: int,
+    steps: int,
+    seed: int,
+    flyer: str = "teacher",
+    overrides: list[str] | None = None,
+) -> dict[str, float]:
     torch.manual_seed(seed)
-    st = load_policy(student, num_envs, "cpu")
+    st = load_policy(student, num_envs, "cpu", overrides)
     te = load_policy(teacher, 1, "cpu")
     env = st.env
     sees_last = st.cfg.camera.last_action
@@ -36,6 +46,8 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
     sums = dict.fromkeys(("student", "zeroed", "shuffled", "copy"), 0.0)
     split = {"blind": [0.0, 0], "sees": [0.0, 0]}  # summed per-env MSE, env-steps
     executed, lit = [], []
+    gates = env.num_gates
+    by_gate = torch.zeros(2, gates)  # env-steps flying to gate g: all, blind
     prev = torch.zeros(env.num_envs, env.num_actions)
     with torch.inference_mode():
         for _ in range(steps):
@@ -46,6 +58,9 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
             newest = obs["camera"][:, 0].flatten(1)
             blind = newest.amax(dim=1) <= 0.0  # the newest frame is empty
             lit.append((newest > 0.0).sum(dim=1))
+            to_gate = env.target_gate.long()
+            by_gate[0] += torch.bincount(to_gate, minlength=gates)[:gates]
+            by_gate[1] += torch.bincount(to_gate[blind], minlength=gates)[:gates]
             for key, mask in (("blind", blind), ("sees", ~blind)):
                 split[key][0] += float(err[mask].sum())
                 split[key][1] += int(mask.sum())
@@ -69,6 +84,8 @@ def score(student: str, teacher: str, num_envs: int, steps: int, seed: int, flye
     lit_all = torch.cat(lit).float()
     out["lit_px_median"] = float(lit_all.median())
     out["share_lit_1_to_4"] = float(((lit_all > 0) & (lit_all < 5)).float().mean())
+    for g in range(gates):
+        out[f"blind_to_gate_{g}"] = float(by_gate[1, g] / by_gate[0, g].clamp(min=1))
     return out
 
 
@@ -80,9 +97,10 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--flyer", choices=("teacher", "student"), default="teacher", help="whose action the env executes")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="env config: camera.fov_deg=150")
     args = p.parse_args()
     wp.config.log_level = wp.LOG_WARNING
-    r = score(args.student, args.teacher, args.num_envs, args.steps, args.seed, args.flyer)
+    r = score(args.student, args.teacher, args.num_envs, args.steps, args.seed, args.flyer, args.set)
     print(
         f"{args.student}: MSE to the teacher's action, the {args.flyer} flying"
         f" ({args.num_envs} envs x {args.steps} steps)"

@@ -12,6 +12,6 @@ camera:
 runner:
   # race_circle_camera's 900 (its seeds took off at 48-57M of 88.5M steps on a GPU). Here it does
   # not fly: seeds 0-2 on an H200 end under one gate per random-start episode with 94-100% crashes
-  # (the state policy: 5.8 gates, 1-2%). At 32 x 24 pixels the next gate of an 8-14 m leg is one
-  # or two pixels wide for most of it (BENCHMARKS.md, issue 24).
+  # (the state policy: 5.8 gates, 1-2%). On a state policy's line this camera sees no gate for 23%
+  # of the flight, 93% of the leg to gate 2 (BENCHMARKS.md, issue 24).
   max_iterations: 900
