@@ -55,9 +55,9 @@ def score(
             action = st.policy(obs)
             err = ((action - target) ** 2).mean(dim=1)
             sums["student"] += float(err.mean())
-            newest = obs["camera"][:, 0].flatten(1)
-            blind = newest.amax(dim=1) <= 0.0  # the newest frame is empty
-            lit.append((newest > 0.0).sum(dim=1))
+            lit_now = (obs["camera"][:, 0].flatten(1) > 0.0).sum(dim=1)  # the newest frame's lit pixels
+            blind = lit_now == 0
+            lit.append(lit_now)
             to_gate = env.target_gate.long()
             by_gate[0] += torch.bincount(to_gate, minlength=gates)[:gates]
             by_gate[1] += torch.bincount(to_gate[blind], minlength=gates)[:gates]
