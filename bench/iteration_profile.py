@@ -77,12 +77,18 @@ def update_flop(tr: Trainer) -> int:
     from torch.utils.flop_counter import FlopCounterMode
 
     tr.collect()
-    # A compiled loss runs the same matmuls; the counter sees them in the eager one only.
+    # A compiled loss and a graph replay run the same matmuls; the counter sees them in eager
+    # calls only (a graph update's steps run eagerly with `capture` off, the graph kept).
     compiled = getattr(tr.alg, "compile_loss", False)
+    captured = getattr(tr.alg, "capture", False)
     if compiled:
         tr.alg.set_compile_loss(False)
+    if captured:
+        tr.alg.capture = False
     with FlopCounterMode(display=False) as counter:
         tr.update()
+    if captured:
+        tr.alg.capture = True
     if compiled:
         tr.alg.set_compile_loss(True)
     return int(counter.get_total_flops())

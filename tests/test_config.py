@@ -142,6 +142,21 @@ def test_a_compiled_loss_where_nothing_would_compile_it_is_an_error(task, why):
         load_task_config(task, ["ppo.compile_loss=true"])
 
 
+@pytest.mark.parametrize(
+    ("task", "extra", "why"),
+    [
+        ("hover", [], "needs lean_update"),  # rsl-rl's update has no graph
+        ("race_circle_camera", ["ppo.lean_update=true"], "CNN actor"),  # a CNN actor takes rsl-rl's update
+    ],
+)
+def test_a_graph_update_where_nothing_would_capture_it_is_an_error(task, extra, why):
+    """ppo.graph_update captures LeanPPO's MLP update: set without it, it is an error naming the key."""
+    with pytest.raises(ConfigError, match=f"'ppo.graph_update'.*{why}") as e:
+        load_task_config(task, [*extra, "ppo.graph_update=true"])
+    assert "\n" not in str(e.value)
+    assert load_task_config("hover", ["ppo.lean_update=true", "ppo.graph_update=true"]).ppo.graph_update
+
+
 def _run(code: str, **env: str) -> subprocess.CompletedProcess:
     environ = {k: v for k, v in os.environ.items() if k != "WARPQUAD_VERBOSE"} | env
     return subprocess.run(

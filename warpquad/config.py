@@ -98,6 +98,12 @@ class PPOConfig:
     compile_loss: bool = False
     """With lean_update: each minibatch's loss and its backward through `torch.compile` (inductor),
     compiled on the first update (~30 s on 2 CPU cores, cached on disk after), so for long runs."""
+    graph_update: bool = False
+    """With lean_update, on CUDA: all of an update's gradient steps (epochs x minibatches: losses,
+    backward, clipping, Adam, the adaptive learning rate on the device) captured once into a CUDA
+    graph and replayed; the first update (and the first after a change of the constants a graph
+    bakes in) runs eagerly as its warm-up, so the training is the eager update's. On the CPU the
+    same steps run eagerly (no capture). Composes with compile_loss; not with multi-GPU runs."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the
@@ -105,6 +111,7 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         require(self.lean_update or not self.compile_loss, "compile_loss", "needs lean_update: true")
+        require(self.lean_update or not self.graph_update, "graph_update", "needs lean_update: true")
         require(self.aux_state_epochs >= 0, "aux_state_epochs", "must be >= 0")
 
 
@@ -278,6 +285,11 @@ class TaskConfig:
             not (self.ppo.compile_loss and (self.has_camera or d.teacher is not None)),
             "ppo.compile_loss",
             "compiles LeanPPO's MLP loss; a camera task's CNN actor and a distillation run do not train with it",
+        )
+        require(
+            not (self.ppo.graph_update and (self.has_camera or d.teacher is not None)),
+            "ppo.graph_update",
+            "captures LeanPPO's MLP update; a camera task's CNN actor and a distillation run do not train with it",
         )
         require(
             self.ppo.aux_state_epochs == 0 or (self.has_camera and d.teacher is None),

@@ -14,7 +14,8 @@ the result:
 - the Beta and Gaussian log-probability, entropy and KL are written out in closed form, and the
   old distribution's terms of the KL are computed once per update, not once per minibatch;
 - the losses are summed on the device and read once per update;
-- optionally (`ppo.compile_loss`), each minibatch's loss is one `torch.compile`d function.
+- optionally (`ppo.compile_loss`), each minibatch's loss is one `torch.compile`d function;
+- optionally (`ppo.graph_update`), all the update's gradient steps are one CUDA graph (below).
 
 Anything else (a CNN or recurrent model, RND, symmetry, mixed precision) takes rsl-rl's update.
 """
@@ -23,8 +24,9 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import torch
 from rsl_rl.algorithms import PPO
@@ -32,6 +34,8 @@ from rsl_rl.models import MLPModel
 from rsl_rl.modules.distribution import BetaDistribution, GaussianDistribution
 from torch import nn
 from torch.nn import functional as F
+
+from warpquad.errors import ConfigError
 
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -182,23 +186,187 @@ def compiled_minibatch_loss() -> Callable[..., tuple[torch.Tensor, ...]]:
     return torch.compile(minibatch_loss, dynamic=False)
 
 
+class Samples(NamedTuple):
+    """An update's per-sample tensors, one row per stored transition (first dimension)."""
+
+    actor_in: torch.Tensor
+    critic_in: torch.Tensor
+    actions: torch.Tensor
+    old: tuple[torch.Tensor, ...]
+    advantages: torch.Tensor
+    old_log_prob: torch.Tensor
+    old_values: torch.Tensor
+    returns: torch.Tensor
+
+    def map(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> Samples:
+        """`fn` of every tensor (the old distribution's terms one by one)."""
+        return Samples(*(tuple(fn(t) for t in f) if isinstance(f, tuple) else fn(f) for f in self))
+
+    def tensors(self) -> list[torch.Tensor]:
+        return [t for f in self for t in (f if isinstance(f, tuple) else (f,))]
+
+
+# ----------------------------------------------------------------------------------------------
+# The graph-captured update (`ppo.graph_update`)
+#
+# On a GPU the update is launch-bound: race_random_plane's 80 gradient steps of 128x128 MLPs take
+# 6.6 ms each while the arithmetic is a small fraction of that. With `graph_update` the steps of
+# the whole update (forward, loss, backward, clipping, Adam, the adaptive learning rate) are
+# captured once into a `torch.cuda.CUDAGraph` and replayed at every update. A capture must not
+# sync with the host and must read and write fixed addresses, hence:
+# - the learning rate is a device tensor that a device-side copy of rsl-rl's rule updates in place
+#   (`adapt_learning_rate_`) and that Adam (capturable=True) reads; it is read back to the host
+#   float `learning_rate` once per update;
+# - the per-sample tensors are gathered in the permutation's order, outside the graph, into
+#   buffers allocated once per update size (`Samples`), and a minibatch is a fixed slice of them;
+# - the first update with a given set of baked-in constants (`_graph_key`) runs the same steps
+#   eagerly on a side stream: that is the warm-up torch's capture needs (lazy initialisation,
+#   Adam's state, a compiled loss's compilation), and it is a real update, so the training is the
+#   eager one's; the next update captures and replays, the ones after replay.
+# On the CPU the same steps run eagerly (no capture), with a non-foreach Adam that reads the same
+# float64 learning-rate tensor: the same arithmetic as the eager update, bit for bit.
+
+
+def adapt_learning_rate_(lr: torch.Tensor, kl: torch.Tensor, desired_kl: float) -> None:
+    """rsl-rl's adaptive rule (`LeanPPO._adapt_learning_rate`) on the device, in place: shrink the
+    step by 1.5 (not below 1e-5) when the KL overshoots twice `desired_kl`, grow it by 1.5 (not
+    above 1e-2) when the KL is positive and under half of it. The comparisons are the host rule's
+    (a float32 KL against Python floats), and a float64 `lr` divides and multiplies as the host's
+    floats do, so both rules give the same sequence."""
+    shrink = (lr / 1.5).clamp_min(1e-5)
+    grow = (lr * 1.5).clamp_max(1e-2)
+    lr.copy_(torch.where(kl > desired_kl * 2.0, shrink, torch.where((kl < desired_kl / 2.0) & (kl > 0.0), grow, lr)))
+
+
+_GROUP_FLAGS = ("capturable", "foreach", "fused")
+_ADAM_KEYS = ("betas", "eps", "weight_decay", "amsgrad", "maximize", "decoupled_weight_decay")
+
+
+def _portable_state(state: dict[str, Any], lr: float) -> dict[str, Any]:
+    """An optimizer state as rsl-rl's own Adam writes it (the float `lr`, not capturable, the step
+    counts on the CPU), so that an eager run, or rsl-rl's PPO, loads it."""
+    for group in state["param_groups"]:
+        group.update(lr=lr, capturable=False, foreach=None, fused=None)
+    state["state"] = {
+        k: {**v, "step": v["step"].detach().to("cpu", torch.float32)} if torch.is_tensor(v.get("step")) else v
+        for k, v in state["state"].items()
+    }
+    return state
+
+
+def install_lr_tensor(
+    optimizer: torch.optim.Optimizer, lr: torch.Tensor, host_lr: Callable[[], float], on_load: Callable[[float], None]
+) -> None:
+    """Keep the tensor `lr` in every param group of `optimizer` across checkpoints: saved portably
+    with the float `host_lr()`; loaded with this optimizer's own flags (a capturable Adam moves the
+    step counts to the device), the saved float handed to `on_load` and `lr` put back."""
+    own = [{k: g[k] for k in _GROUP_FLAGS} for g in optimizer.param_groups]
+
+    def after_save(opt: torch.optim.Optimizer, state: dict[str, Any]) -> dict[str, Any]:
+        return _portable_state(state, host_lr())
+
+    def before_load(opt: torch.optim.Optimizer, state: dict[str, Any]) -> dict[str, Any]:
+        groups = [{**g, "lr": float(g["lr"]), **flags} for g, flags in zip(state["param_groups"], own, strict=True)]
+        return {**state, "param_groups": groups}
+
+    def after_load(opt: torch.optim.Optimizer) -> None:
+        on_load(float(opt.param_groups[0]["lr"]))
+        for group in opt.param_groups:
+            group["lr"] = lr
+
+    optimizer.register_state_dict_post_hook(after_save)
+    optimizer.register_load_state_dict_pre_hook(before_load)
+    optimizer.register_load_state_dict_post_hook(after_load)
+
+
+def graph_optimizer(old: torch.optim.Optimizer, lr: torch.Tensor, capturable: bool) -> torch.optim.Adam:
+    """rsl-rl's Adam (its groups and hyperparameters) reading the tensor `lr`: capturable on CUDA;
+    on the CPU (where torch has no capturable Adam) the single-tensor Adam, which takes a tensor lr."""
+    if type(old) is not torch.optim.Adam:
+        raise ConfigError(f"ppo.graph_update: needs rsl-rl's Adam optimizer, got {type(old).__name__}")
+    groups = [{"params": g["params"], **{k: g[k] for k in _ADAM_KEYS if k in g}} for g in old.param_groups]
+    new = torch.optim.Adam(groups, lr=lr, capturable=capturable, foreach=None if capturable else False)
+    for group in new.param_groups:
+        group["lr"] = lr  # one tensor for all groups, written by the rule
+    return new
+
+
+def eager_optimizer(old: torch.optim.Optimizer, lr: float) -> torch.optim.Adam:
+    """rsl-rl's own Adam (a float lr, torch's default implementation) over `old`'s groups."""
+    groups = [{"params": g["params"], **{k: g[k] for k in _ADAM_KEYS if k in g}} for g in old.param_groups]
+    return torch.optim.Adam(groups, lr=lr)
+
+
 class LeanPPO(PPO):
     """rsl-rl's PPO whose update does less per minibatch (module docstring); same losses.
 
     `compile_loss` runs each minibatch's loss and its backward through `torch.compile` (inductor):
     the networks, the distribution terms and the losses become a few fused kernels. It compiles on
     the first update (tens of seconds on 2 CPU cores), so it pays on long runs only.
+
+    `graph_update` runs all the update's gradient steps as one CUDA graph (the section above
+    `adapt_learning_rate_`); on the CPU the same steps run eagerly. It composes with
+    `compile_loss`: the loss compiles in the eager warm-up update, and the graph captures it.
+    Not with multi-GPU training (the gradient all-reduce would have to be captured).
     """
 
-    def __init__(self, *args: object, compile_loss: bool = False, **kwargs: object) -> None:
+    def __init__(self, *args: object, compile_loss: bool = False, graph_update: bool = False, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
         self.set_compile_loss(compile_loss)
+        # `capture`: replay a CUDA graph (graph_update on CUDA); False runs the same steps eagerly.
+        self.graph_update = self.capture = False
+        self._static: tuple[tuple, Samples, torch.Tensor] | None = None  # (shapes, buffers, loss sums)
+        self._reset_graph()
+        self.set_graph_update(graph_update)
 
     def set_compile_loss(self, on: bool) -> None:
         """Compiled (with the series lgamma / digamma) or eager minibatch loss from the next update."""
         self.compile_loss = on
         self._loss_fn = compiled_minibatch_loss() if on else minibatch_loss
         self._compiled_once = False
+
+    def set_graph_update(self, on: bool) -> None:
+        """The graph-captured update (CUDA; the same steps eagerly on the CPU) or the eager one from
+        the next update. Rebuilds the optimizer (its state carried over): a capturable Adam reading
+        a device learning rate, or rsl-rl's Adam with a float one."""
+        if on and self.is_multi_gpu:
+            raise ConfigError("ppo.graph_update: not supported with multi-GPU training (torchrun); turn it off")
+        if on == self.graph_update:
+            return
+        state = self.optimizer.state_dict()  # portable (float lr) if it was a graph optimizer
+        if on:
+            cuda = torch.device(self.device).type == "cuda"
+            self._lr = torch.tensor(float(self.learning_rate), dtype=torch.float64, device=self.device)
+            # Adam's capturable foreach path wants the lr in the parameters' dtype; on the CPU the
+            # float64 tensor itself gives the eager update's double-precision step size.
+            self._adam_lr = self._lr.float() if cuda else self._lr
+            optimizer = graph_optimizer(self.optimizer, self._adam_lr, capturable=cuda)
+            install_lr_tensor(optimizer, self._adam_lr, lambda: float(self.learning_rate), self._loaded_lr)
+        else:
+            optimizer = eager_optimizer(self.optimizer, float(self.learning_rate))
+        self.optimizer = optimizer
+        self.optimizer.load_state_dict(state)
+        self.graph_update = on
+        self.capture = on and torch.device(self.device).type == "cuda"
+        self._reset_graph()
+
+    def _loaded_lr(self, lr: float) -> None:
+        """After the graph optimizer loads a state: its learning rate, and a new capture (Adam's
+        state tensors are new objects, at new addresses)."""
+        self.learning_rate = lr
+        self._lr.fill_(lr)
+        self._adam_lr.copy_(self._lr)
+        self._reset_graph()
+
+    def _reset_graph(self) -> None:
+        self._graph: torch.cuda.CUDAGraph | None = None
+        self._warm_key: tuple | None = None
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        out = super().load(loaded_dict, load_cfg, strict)
+        if self.graph_update:  # rsl-rl reads the optimizer's lr, here the device tensor
+            self.learning_rate = float(self._lr) if isinstance(self.learning_rate, torch.Tensor) else self.learning_rate
+        return out
 
     def _minibatch_loss(self, *args: object) -> tuple[torch.Tensor, ...]:
         """The minibatch loss; if compiling it fails (no C++ compiler for inductor, a platform it
@@ -227,31 +395,9 @@ class LeanPPO(PPO):
             and not self.use_mixed_precision
         )
 
-    def update(self) -> dict[str, float]:
-        if not self._lean():
-            return super().update()
-        actor, critic, st = self._raw_actor, self._raw_critic, self.storage
-        dist = actor.distribution
-        beta = isinstance(dist, BetaDistribution)
-        n = st.num_envs * st.num_transitions_per_env
-        indices = torch.randperm(n, requires_grad=False, device=self.device)  # as the storage's generator
-        obs = st.observations.flatten(0, 1)
-        with torch.no_grad():
-            actor_in, critic_in = actor.get_latent(obs), critic.get_latent(obs)  # once, not per minibatch
-            old_params = tuple(p.flatten(0, 1) for p in st.distribution_params)
-            old = beta_old_terms(*old_params) if beta else old_params
-            # Every epoch draws its minibatches from the same permutation: gather each tensor in
-            # that order once, and a minibatch is a contiguous slice (no gather per minibatch).
-            actor_in, critic_in = actor_in[indices], critic_in[indices]
-            old = tuple(t[indices] for t in old)
-        actions = st.actions.flatten(0, 1)[indices]
-        old_values = st.values.flatten(0, 1)[indices]
-        returns = st.returns.flatten(0, 1)[indices]
-        old_log_prob = st.actions_log_prob.flatten(0, 1).squeeze(-1)[indices]
-        advantages_all = st.advantages.flatten(0, 1).squeeze(-1)[indices]
-        sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
-
-        hyper = LossHyper(
+    def _hyper(self, beta: bool) -> LossHyper:
+        dist = self._raw_actor.distribution
+        return LossHyper(
             float(self.clip_param),
             float(self.value_loss_coef),
             float(self.entropy_coef),
@@ -261,14 +407,57 @@ class LeanPPO(PPO):
             float(dist._range_offset) if beta else 0.0,
             self.compile_loss,
         )
+
+    def update(self) -> dict[str, float]:
+        if not self._lean():
+            return super().update()
+        actor, critic, st = self._raw_actor, self._raw_critic, self.storage
+        beta = isinstance(actor.distribution, BetaDistribution)
+        n = st.num_envs * st.num_transitions_per_env
+        indices = torch.randperm(n, requires_grad=False, device=self.device)  # as the storage's generator
+        obs = st.observations.flatten(0, 1)
+        with torch.no_grad():
+            old_params = tuple(p.flatten(0, 1) for p in st.distribution_params)
+            samples = Samples(
+                actor.get_latent(obs),  # once, not per minibatch
+                critic.get_latent(obs),
+                st.actions.flatten(0, 1),
+                beta_old_terms(*old_params) if beta else old_params,
+                st.advantages.flatten(0, 1).squeeze(-1),
+                st.actions_log_prob.flatten(0, 1).squeeze(-1),
+                st.values.flatten(0, 1),
+                st.returns.flatten(0, 1),
+            )
+        hyper = self._hyper(beta)
+        if self.graph_update:
+            sums = self._graph_steps(samples, indices, hyper, beta)
+        else:
+            # Every epoch draws its minibatches from the same permutation: gather each tensor in
+            # that order once, and a minibatch is a contiguous slice (no gather per minibatch).
+            sums = self._eager_steps(samples.map(lambda t: t[indices]), hyper, beta)
+
+        self.actor.update_normalization(obs)  # type: ignore[arg-type]
+        self.critic.update_normalization(obs)  # type: ignore[arg-type]
+        self.storage.clear()
+        value, surrogate, entropy = (sums / (self.num_learning_epochs * self.num_mini_batches)).tolist()
+        if self.graph_update:
+            self.learning_rate = float(self._lr)
+        return {"value": value, "surrogate": surrogate, "entropy": entropy}
+
+    def _eager_steps(self, batch: Samples, hyper: LossHyper, beta: bool) -> torch.Tensor:
+        """The gradient steps of the eager update (host learning-rate rule); the summed losses."""
+        actor, critic = self._raw_actor, self._raw_critic
+        dist = actor.distribution
+        n = batch.actions.shape[0]
+        sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
         for _ in range(self.num_learning_epochs):
             for i in range(self.num_mini_batches):
                 idx = slice(i * n // self.num_mini_batches, (i + 1) * n // self.num_mini_batches)
+                mb = batch.map(lambda t: t[idx])  # noqa: B023 (used at once)
                 std = None if beta else gaussian_std(dist)
                 loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
-                    actor.mlp, critic.mlp, actor_in[idx], critic_in[idx], actions[idx],
-                    tuple(t[idx] for t in old), std, advantages_all[idx], old_log_prob[idx],
-                    old_values[idx], returns[idx], hyper,
+                    actor.mlp, critic.mlp, mb.actor_in, mb.critic_in, mb.actions, mb.old, std,
+                    mb.advantages, mb.old_log_prob, mb.old_values, mb.returns, hyper,
                 )  # fmt: skip
                 if self.desired_kl is not None and self.schedule == "adaptive":
                     self._adapt_learning_rate(kl_mean)
@@ -281,12 +470,86 @@ class LeanPPO(PPO):
                 nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
                 self.optimizer.step()
                 sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy_mean.detach()])
+        return sums
 
-        self.actor.update_normalization(obs)  # type: ignore[arg-type]
-        self.critic.update_normalization(obs)  # type: ignore[arg-type]
-        self.storage.clear()
-        value, surrogate, entropy = (sums / (self.num_learning_epochs * self.num_mini_batches)).tolist()
-        return {"value": value, "surrogate": surrogate, "entropy": entropy}
+    def _gradient_steps(self, batch: Samples, sums: torch.Tensor, hyper: LossHyper, beta: bool) -> None:
+        """All epochs x minibatches of the graph update on the static buffers, with the device
+        learning-rate rule and no host sync: the region a CUDA graph captures."""
+        actor, critic = self._raw_actor, self._raw_critic
+        dist = actor.distribution
+        n = batch.actions.shape[0]
+        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
+        sums.zero_()
+        for _ in range(self.num_learning_epochs):
+            for i in range(self.num_mini_batches):
+                idx = slice(i * n // self.num_mini_batches, (i + 1) * n // self.num_mini_batches)
+                mb = batch.map(lambda t: t[idx])  # noqa: B023 (used at once)
+                std = None if beta else gaussian_std(dist)
+                loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
+                    actor.mlp, critic.mlp, mb.actor_in, mb.critic_in, mb.actions, mb.old, std,
+                    mb.advantages, mb.old_log_prob, mb.old_values, mb.returns, hyper,
+                )  # fmt: skip
+                if adaptive:
+                    adapt_learning_rate_(self._lr, kl_mean, self.desired_kl)
+                    if self._adam_lr is not self._lr:
+                        self._adam_lr.copy_(self._lr)
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+                nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+                self.optimizer.step()
+                sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy_mean.detach()])
+
+    def _static_buffers(self, samples: Samples) -> tuple[Samples, torch.Tensor]:
+        """The update's buffers at fixed addresses, allocated again only for new sizes."""
+        shapes = tuple((t.shape, t.dtype) for t in samples.tensors())
+        if self._static is None or self._static[0] != shapes:
+            self._static = (shapes, samples.map(torch.empty_like), torch.zeros(3, device=self.device))
+            self._reset_graph()
+        return self._static[1], self._static[2]
+
+    def _graph_key(self, batch: Samples, hyper: LossHyper, beta: bool) -> tuple:
+        """What a captured graph bakes in besides its buffers' addresses: a change recaptures."""
+        dist = self._raw_actor.distribution
+        std = () if beta else (dist.std_type, tuple(dist.std_range), tuple(dist.log_std_range))
+        return (
+            id(batch), hyper, beta, std, self._loss_fn, self.num_learning_epochs, self.num_mini_batches,
+            self.schedule, self.desired_kl, float(self.max_grad_norm), id(self.optimizer),
+        )  # fmt: skip
+
+    def _graph_steps(self, samples: Samples, indices: torch.Tensor, hyper: LossHyper, beta: bool) -> torch.Tensor:
+        """The update's gradient steps on the static buffers: eagerly on the CPU; on CUDA the warm-up
+        (eager, on a side stream), then a capture, then replays. Returns the summed losses."""
+        batch, sums = self._static_buffers(samples)
+        for buf, src in zip(batch.tensors(), samples.tensors(), strict=True):
+            torch.index_select(src, 0, indices, out=buf)
+        for group in self.optimizer.param_groups:  # whatever set a float lr, the rule reads the tensor
+            group["lr"] = self._adam_lr
+        self._lr.fill_(self.learning_rate)
+        if self._adam_lr is not self._lr:
+            self._adam_lr.copy_(self._lr)
+        if not self.capture:
+            self._gradient_steps(batch, sums, hyper, beta)
+            return sums
+        key = self._graph_key(batch, hyper, beta)
+        if key != self._warm_key:  # new constants: this update is the warm-up, run eagerly
+            self._graph = None
+            side = torch.cuda.Stream(device=self.device)
+            side.wait_stream(torch.cuda.current_stream(self.device))
+            with torch.cuda.stream(side), warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*capturable=True.*")  # captured from the next update
+                self._gradient_steps(batch, sums, hyper, beta)
+            torch.cuda.current_stream(self.device).wait_stream(side)
+            self._warm_key = key
+            return sums
+        if self._graph is None:
+            self.optimizer.zero_grad(set_to_none=True)  # the graph's backward allocates the grads in its pool
+            graph = torch.cuda.CUDAGraph()
+            with torch.cuda.graph(graph):
+                self._gradient_steps(batch, sums, hyper, beta)
+            self._graph = graph  # captured, not run: the replay below is this update's steps
+        self._graph.replay()
+        return sums
 
     def _adapt_learning_rate(self, kl_mean: torch.Tensor) -> None:
         """rsl-rl's adaptive schedule: shrink the step when the KL overshoots, grow it when it undershoots."""

@@ -207,7 +207,11 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "max_grad_norm": p.max_grad_norm,
             "use_clipped_value_loss": p.use_clipped_value_loss,
             **({"aux_state_epochs": p.aux_state_epochs} if p.aux_state_epochs else {}),
-            **({"compile_loss": p.compile_loss} if p.lean_update and not p.aux_state_epochs else {}),
+            **(
+                {"compile_loss": p.compile_loss, "graph_update": p.graph_update}
+                if p.lean_update and not p.aux_state_epochs
+                else {}
+            ),
         },
         "actor": _actor_cfg(cfg),
         "critic": _critic_cfg(cfg),
