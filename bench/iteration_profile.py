@@ -177,6 +177,7 @@ def main() -> None:
     )
     if args.json:
         r["device_name"] = name
+        r["overrides"] = args.overrides
         with open(args.json, "a") as f:
             f.write(json.dumps(r) + "\n")
 
