@@ -183,6 +183,55 @@ def test_graph_key_changes_with_what_a_graph_bakes_in(tmp_path):
         setattr(alg, attr, old)
 
 
+@pytest.mark.parametrize(("task", "extra"), CASES)
+def test_the_captured_region_reads_no_tensor_on_the_host(tmp_path, monkeypatch, task, extra):
+    """What a CUDA graph captures must not sync with the host (a capture fails on the first value
+    read). On the CPU, every way to read a tensor's value in Python raises inside the gradient
+    steps; only Adam's own step is let through (its CPU path reads the step count, its capturable
+    CUDA path does not)."""
+    cfg = load_task_config(task, [*TINY, *extra, "ppo.graph_update=true"])
+    tr = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
+    alg = tr.alg
+    tr.collect()
+    reads = ("item", "tolist", "numpy", "__bool__", "__float__", "__int__", "__index__")
+    originals = {name: getattr(torch.Tensor, name) for name in reads}
+    armed = [False]
+
+    def guarded(name):
+        def read(self, *args, **kwargs):
+            if armed[0]:
+                raise AssertionError(f"Tensor.{name} inside the captured gradient steps")
+            return originals[name](self, *args, **kwargs)
+
+        return read
+
+    for name in reads:
+        monkeypatch.setattr(torch.Tensor, name, guarded(name))
+    steps, step = alg._gradient_steps, alg.optimizer.step
+
+    def optimizer_step(*args, **kwargs):
+        armed[0] = False
+        try:
+            return step(*args, **kwargs)
+        finally:
+            armed[0] = True
+
+    def gradient_steps(*args):
+        armed[0] = True
+        try:
+            return steps(*args)
+        finally:
+            armed[0] = False
+
+    monkeypatch.setattr(alg.optimizer, "step", optimizer_step)
+    monkeypatch.setattr(alg, "_gradient_steps", gradient_steps)
+    lr = alg.learning_rate
+    losses = alg.update()
+    assert all(math.isfinite(x) for x in losses.values())
+    if alg.schedule == "adaptive":
+        assert alg.learning_rate != lr  # the steps ran, with the device rule
+
+
 def test_graph_update_refuses_multi_gpu(tmp_path):
     cfg = load_task_config("hover", TINY)
     alg = Trainer(cfg, "cpu", tmp_path / "run", quiet=True).alg
