@@ -9,11 +9,15 @@ num_envs: 4096
 # the 2.46M env steps of 100 of 1,024 (the slowest seed reached the goal at iteration 121).
 # A discount of 0.97 instead of 0.99 reached it at iterations 52 / 53 / 56 instead of 73 / 84 /
 # 121 (0.98: 64-71; 0.95 never: it hovers where it starts). The GPU keeps 0.99 until measured.
+# Twice the progress weight reached it at iterations 45 / 50 / 42 (seeds 0-2) and 49 / 48 / 45
+# (seeds 3-5) instead of 51 / 52 / 55 and 70 / 70 / 63, and the last checkpoints hover 0.01-0.02 m
+# from the target instead of 0.07-0.08 m; 3.0 ended one run at 3% crashes, 5.0 never reached it.
 devices:
   cpu:
     num_envs: 512
     ppo.desired_kl: 0.02
     ppo.gamma: 0.97
+    reward.progress: 2.0
     runner.max_iterations: 200
 seed: 0
 vehicle: cf2
