@@ -216,10 +216,11 @@ def test_the_captured_region_reads_no_tensor_on_the_host(tmp_path, monkeypatch, 
         finally:
             armed[0] = True
 
-    def gradient_steps(*args):
+    def gradient_steps(*args, **kwargs):
+        assert kwargs == {"device_lr": True}  # the graph update's steps, not the eager ones
         armed[0] = True
         try:
-            return steps(*args)
+            return steps(*args, **kwargs)
         finally:
             armed[0] = False
 

@@ -434,7 +434,8 @@ class LeanPPO(PPO):
         else:
             # Every epoch draws its minibatches from the same permutation: gather each tensor in
             # that order once, and a minibatch is a contiguous slice (no gather per minibatch).
-            sums = self._eager_steps(samples.map(lambda t: t[indices]), hyper, beta)
+            sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
+            self._gradient_steps(samples.map(lambda t: t[indices]), sums, hyper, beta, device_lr=False)
 
         self.actor.update_normalization(obs)  # type: ignore[arg-type]
         self.critic.update_normalization(obs)  # type: ignore[arg-type]
@@ -444,37 +445,12 @@ class LeanPPO(PPO):
             self.learning_rate = float(self._lr)
         return {"value": value, "surrogate": surrogate, "entropy": entropy}
 
-    def _eager_steps(self, batch: Samples, hyper: LossHyper, beta: bool) -> torch.Tensor:
-        """The gradient steps of the eager update (host learning-rate rule); the summed losses."""
-        actor, critic = self._raw_actor, self._raw_critic
-        dist = actor.distribution
-        n = batch.actions.shape[0]
-        sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
-        for _ in range(self.num_learning_epochs):
-            for i in range(self.num_mini_batches):
-                idx = slice(i * n // self.num_mini_batches, (i + 1) * n // self.num_mini_batches)
-                mb = batch.map(lambda t: t[idx])  # noqa: B023 (used at once)
-                std = None if beta else gaussian_std(dist)
-                loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
-                    actor.mlp, critic.mlp, mb.actor_in, mb.critic_in, mb.actions, mb.old, std,
-                    mb.advantages, mb.old_log_prob, mb.old_values, mb.returns, hyper,
-                )  # fmt: skip
-                if self.desired_kl is not None and self.schedule == "adaptive":
-                    self._adapt_learning_rate(kl_mean)
-
-                self.optimizer.zero_grad()
-                loss.backward()
-                if self.is_multi_gpu:
-                    self.reduce_parameters()
-                nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
-                nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
-                self.optimizer.step()
-                sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy_mean.detach()])
-        return sums
-
-    def _gradient_steps(self, batch: Samples, sums: torch.Tensor, hyper: LossHyper, beta: bool) -> None:
-        """All epochs x minibatches of the graph update on the static buffers, with the device
-        learning-rate rule and no host sync: the region a CUDA graph captures."""
+    def _gradient_steps(
+        self, batch: Samples, sums: torch.Tensor, hyper: LossHyper, beta: bool, device_lr: bool
+    ) -> None:
+        """All epochs x minibatches on `batch`, the losses summed into `sums`. `device_lr`: the
+        learning-rate rule on the device (`adapt_learning_rate_`), so nothing reads a tensor on
+        the host: the region a CUDA graph captures; else rsl-rl's host rule (the eager update)."""
         actor, critic = self._raw_actor, self._raw_critic
         dist = actor.distribution
         n = batch.actions.shape[0]
@@ -489,12 +465,16 @@ class LeanPPO(PPO):
                     actor.mlp, critic.mlp, mb.actor_in, mb.critic_in, mb.actions, mb.old, std,
                     mb.advantages, mb.old_log_prob, mb.old_values, mb.returns, hyper,
                 )  # fmt: skip
-                if adaptive:
+                if adaptive and device_lr:
                     adapt_learning_rate_(self._lr, kl_mean, self.desired_kl)
                     if self._adam_lr is not self._lr:
                         self._adam_lr.copy_(self._lr)
-                self.optimizer.zero_grad(set_to_none=True)
+                elif adaptive:
+                    self._adapt_learning_rate(kl_mean)
+                self.optimizer.zero_grad(set_to_none=True)  # a capture's backward allocates the grads in its pool
                 loss.backward()
+                if self.is_multi_gpu:  # never with graph_update (refused)
+                    self.reduce_parameters()
                 nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
                 nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
                 self.optimizer.step()
@@ -529,7 +509,7 @@ class LeanPPO(PPO):
         if self._adam_lr is not self._lr:
             self._adam_lr.copy_(self._lr)
         if not self.capture:
-            self._gradient_steps(batch, sums, hyper, beta)
+            self._gradient_steps(batch, sums, hyper, beta, device_lr=True)
             return sums
         key = self._graph_key(batch, hyper, beta)
         if key != self._warm_key:  # new constants: this update is the warm-up, run eagerly
@@ -538,7 +518,7 @@ class LeanPPO(PPO):
             side.wait_stream(torch.cuda.current_stream(self.device))
             with torch.cuda.stream(side), warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message=".*capturable=True.*")  # captured from the next update
-                self._gradient_steps(batch, sums, hyper, beta)
+                self._gradient_steps(batch, sums, hyper, beta, device_lr=True)
             torch.cuda.current_stream(self.device).wait_stream(side)
             self._warm_key = key
             return sums
@@ -546,7 +526,7 @@ class LeanPPO(PPO):
             self.optimizer.zero_grad(set_to_none=True)  # the graph's backward allocates the grads in its pool
             graph = torch.cuda.CUDAGraph()
             with torch.cuda.graph(graph):
-                self._gradient_steps(batch, sums, hyper, beta)
+                self._gradient_steps(batch, sums, hyper, beta, device_lr=True)
             self._graph = graph  # captured, not run: the replay below is this update's steps
         self._graph.replay()
         return sums
