@@ -52,7 +52,8 @@ def test_tilt_penalty_is_blind_to_yaw():
 def test_hover_reward_hand_computed():
     """Three hand-built envs through the step's own post-physics kernel: progress + orientation +
     alive, a crash, and a non-finite state; per-term sums and episode statistics."""
-    env = warpquad.make_env("hover", num_envs=3)  # target (0, 0, 1), world box z >= 0
+    w = 2.0  # the progress weight, pinned (not the device's default) and not 1, so that it shows
+    env = warpquad.make_env("hover", num_envs=3, reward__progress=w)  # target (0, 0, 1), world box z >= 0
     env.episode_stats()
     v = env.view
     q_tilt = [math.cos(0.1), math.sin(0.1), 0.0, 0.0]  # 0.2 rad roll: |q_xyz| = sin(0.1)
@@ -69,9 +70,9 @@ def test_hover_reward_hand_computed():
     v.episode_length[:] = 5
     env.post_physics()
     r = v.reward.numpy()
-    progress0, orientation0 = -0.5 - -0.7, -0.2 * math.sin(0.1)
+    progress0, orientation0 = w * (-0.5 - -0.7), -0.2 * math.sin(0.1)
     assert r[0] == pytest.approx(progress0 + orientation0 + 0.1, abs=1e-6)
-    assert r[1] == pytest.approx((-1.01 - -1.0) - 5.0, abs=1e-6)
+    assert r[1] == pytest.approx(w * (-1.01 - -1.0) - 5.0, abs=1e-6)
     assert r[2] == pytest.approx(-5.0) and np.isfinite(r).all()
     np.testing.assert_array_equal(v.done.numpy(), [0, 1, 1])
     np.testing.assert_array_equal(v.time_out.numpy(), [0, 0, 0])
@@ -84,7 +85,7 @@ def test_hover_reward_hand_computed():
     assert s["episodes"] == 2 and s["crash_rate"] == 1.0 and s["nan_resets"] == 1
     assert s["episode_return"] == pytest.approx((r[1] + r[2]) / 2, abs=1e-6)
     assert s["Episode_Reward/crash"] == pytest.approx(-5.0)
-    assert s["Episode_Reward/progress"] == pytest.approx(-0.01 / 2, abs=1e-6)
+    assert s["Episode_Reward/progress"] == pytest.approx(w * -0.01 / 2, abs=1e-6)
     assert s["Episode_Reward/alive"] == 0.0 and s["Episode_Reward/orientation"] == 0.0
     assert not any("gate" in k or "lap" in k for k in s), "hover logs no race keys"
 
