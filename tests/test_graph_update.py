@@ -9,27 +9,18 @@ import math
 import pytest
 import torch
 
+from tests.test_lean_ppo import TINY, snapshot  # the same tiny runs and state snapshots
 from warpquad.errors import ConfigError
 from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
 from warpquad.training.checkpoint import load_checkpoint, save_atomic
 from warpquad.training.ppo import LeanPPO, adapt_learning_rate_
 
-TINY = ["num_envs=32", "runner.num_steps_per_env=8", "ppo.lean_update=true"]
 CASES = [
     ("hover", []),  # Gaussian, scalar std, adaptive learning rate
     ("hover", ["policy.std_type=log", "ppo.use_clipped_value_loss=false"]),
     ("race_circle", []),  # Beta, adaptive: on the CPU both rules see the same KLs, bit for bit
 ]
-
-
-def _state(alg: LeanPPO) -> dict:
-    return {
-        "actor": copy.deepcopy(alg.actor.state_dict()),
-        "critic": copy.deepcopy(alg.critic.state_dict()),
-        "optimizer": copy.deepcopy(alg.optimizer.state_dict()),
-        "lr": alg.learning_rate,
-    }
 
 
 def _restore(alg: LeanPPO, state: dict, steps: int) -> None:
@@ -52,7 +43,7 @@ def _run_updates(alg: LeanPPO, start: dict, steps: int, graph: bool, count: int 
         losses.append(alg.update())
         lrs.append(alg.learning_rate)
     params = [p.detach().clone() for p in [*alg.actor.parameters(), *alg.critic.parameters()]]
-    return losses, lrs, params, _state(alg)
+    return losses, lrs, params, snapshot(alg)
 
 
 def _assert_same(ref: tuple, new: tuple, **tol: float) -> None:
@@ -85,7 +76,7 @@ def test_restructured_steps_equal_the_eager_update_on_cpu(tmp_path, task, extra)
     assert isinstance(alg, LeanPPO) and alg.graph_update and not alg.capture
     assert isinstance(alg.optimizer.param_groups[0]["lr"], torch.Tensor)
     tr.collect()
-    steps, start = alg.storage.step, _state(alg)
+    steps, start = alg.storage.step, snapshot(alg)
     eager = _run_updates(alg, start, steps, graph=False)
     assert isinstance(alg.optimizer.param_groups[0]["lr"], float)
     graph = _run_updates(alg, start, steps, graph=True)
@@ -259,7 +250,7 @@ def test_captured_update_equals_the_eager_update_on_cuda(tmp_path, task, extra):
     alg = tr.alg
     assert alg.capture and alg.optimizer.param_groups[0]["capturable"]
     tr.collect()
-    steps, start = alg.storage.step, _state(alg)
+    steps, start = alg.storage.step, snapshot(alg)
     eager = _run_updates(alg, start, steps, graph=False, count=4)
     graph = _run_updates(alg, start, steps, graph=True, count=4)
     assert alg._graph is not None

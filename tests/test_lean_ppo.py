@@ -17,7 +17,7 @@ from warpquad.training.ppo import LeanPPO, beta_old_terms, beta_terms, digamma_g
 TINY = ["num_envs=32", "runner.num_steps_per_env=8", "ppo.lean_update=true"]
 
 
-def _state(alg: PPO) -> dict:
+def snapshot(alg: PPO) -> dict:
     return {
         "actor": copy.deepcopy(alg.actor.state_dict()),
         "critic": copy.deepcopy(alg.critic.state_dict()),
@@ -59,7 +59,7 @@ def test_lean_update_equals_rsl_rl_update(tmp_path, task, extra):
     assert isinstance(alg, LeanPPO) and alg._lean()
     assert alg.compile_loss == cfg.ppo.compile_loss
     tr.collect()
-    steps, start = alg.storage.step, _state(alg)
+    steps, start = alg.storage.step, snapshot(alg)
     results = []
     for update in (lambda: PPO.update(alg), alg.update):
         _restore(alg, start, steps)

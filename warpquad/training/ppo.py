@@ -467,8 +467,7 @@ class LeanPPO(PPO):
                 )  # fmt: skip
                 if adaptive and device_lr:
                     adapt_learning_rate_(self._lr, kl_mean, self.desired_kl)
-                    if self._adam_lr is not self._lr:
-                        self._adam_lr.copy_(self._lr)
+                    self._adam_lr.copy_(self._lr)  # Adam's float32 copy on CUDA (on the CPU, itself: a no-op)
                 elif adaptive:
                     self._adapt_learning_rate(kl_mean)
                 self.optimizer.zero_grad(set_to_none=True)  # a capture's backward allocates the grads in its pool
@@ -506,8 +505,7 @@ class LeanPPO(PPO):
         for group in self.optimizer.param_groups:  # whatever set a float lr, the rule reads the tensor
             group["lr"] = self._adam_lr
         self._lr.fill_(self.learning_rate)
-        if self._adam_lr is not self._lr:
-            self._adam_lr.copy_(self._lr)
+        self._adam_lr.copy_(self._lr)
         if not self.capture:
             self._gradient_steps(batch, sums, hyper, beta, device_lr=True)
             return sums
