@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from tests.test_lean_ppo import TINY, snapshot  # the same tiny runs and state snapshots
-from warpquad.errors import ConfigError
 from warpquad.tasks import load_task_config
 from warpquad.training import Trainer
 from warpquad.training.checkpoint import load_checkpoint, save_atomic
@@ -224,12 +223,14 @@ def test_the_captured_region_reads_no_tensor_on_the_host(tmp_path, monkeypatch, 
         assert alg.learning_rate != lr  # the steps ran, with the device rule
 
 
-def test_graph_update_refuses_multi_gpu(tmp_path):
+def test_multi_gpu_keeps_the_eager_update(tmp_path):
+    """The tasks' default graph_update under torchrun: the all-reduce is not captured, so eager."""
     cfg = load_task_config("hover", TINY)
     alg = Trainer(cfg, "cpu", tmp_path / "run", quiet=True).alg
     alg.is_multi_gpu = True
-    with pytest.raises(ConfigError, match="ppo.graph_update: not supported with multi-GPU"):
-        alg.set_graph_update(True)
+    alg.set_graph_update(True)
+    assert not alg.graph_update and not alg.capture
+    assert isinstance(alg.optimizer.param_groups[0]["lr"], float)  # rsl-rl's Adam, as the eager update's
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

@@ -103,7 +103,8 @@ class PPOConfig:
     backward, clipping, Adam, the adaptive learning rate on the device) captured once into a CUDA
     graph and replayed; the first update (and the first after a change of the constants a graph
     bakes in) runs eagerly as its warm-up, so the training is the eager update's. On the CPU the
-    same steps run eagerly (no capture). Composes with compile_loss; not with multi-GPU runs."""
+    same steps run eagerly (no capture), and so do multi-GPU runs (their all-reduce is not captured).
+    Composes with compile_loss."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the

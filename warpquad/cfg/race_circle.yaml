@@ -44,6 +44,10 @@ ppo:
   # rsl-rl's losses with less per-minibatch work: 1.45x faster updates on the CPU, goal in 68 s
   # instead of 93 s (median of 3 seeds, same env steps; BENCHMARKS.md, issue 22)
   lean_update: true
+  # Its gradient steps as one CUDA graph: on an H100, race_circle's goal in 6.6-7.0 s instead of
+  # 35-42 s and race_random_plane's iteration 4.1x shorter (seeds 0-2, BENCHMARKS.md); the same
+  # eager steps on the CPU.
+  graph_update: true
 policy:
   # Beta actions: with a Gaussian the deterministic final checkpoint of seed 1 flew 4.6 gates per
   # episode (3 gates in the 24 s start-pose rollout) against 18.5 in training, its thrust mean at

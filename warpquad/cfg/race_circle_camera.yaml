@@ -10,6 +10,8 @@ race:
   obs_last_action: true
 camera:
   enabled: true
+ppo:
+  graph_update: false   # the capture covers LeanPPO's MLP update, not a CNN actor's
 runner:
   # 4,096 envs (a GPU): nearly every episode crashes until the crash rate falls below half at
   # 48-57M steps (seeds 0-2). At 900 iterations (88M steps, 21 min a run on an H100, three side

@@ -9,6 +9,8 @@ race:
   obs_last_action: true
 camera:
   enabled: true
+ppo:
+  graph_update: false   # the capture covers LeanPPO's MLP update, not a CNN actor's
 runner:
   # race_circle_camera's 900 (its seeds took off at 48-57M of 88.5M steps on a GPU). Here it does
   # not fly: seeds 0-2 on an H200 end under one gate per random-start episode with 94-100% crashes

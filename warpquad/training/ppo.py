@@ -307,7 +307,7 @@ class LeanPPO(PPO):
     `graph_update` runs all the update's gradient steps as one CUDA graph (the section above
     `adapt_learning_rate_`); on the CPU the same steps run eagerly. It composes with
     `compile_loss`: the loss compiles in the eager warm-up update, and the graph captures it.
-    Not with multi-GPU training (the gradient all-reduce would have to be captured).
+    Multi-GPU training (torchrun) keeps the eager update: its gradient all-reduce is not captured.
     """
 
     def __init__(self, *args: object, compile_loss: bool = False, graph_update: bool = False, **kwargs: object) -> None:
@@ -329,8 +329,7 @@ class LeanPPO(PPO):
         """The graph-captured update (CUDA; the same steps eagerly on the CPU) or the eager one from
         the next update. Rebuilds the optimizer (its state carried over): a capturable Adam reading
         a device learning rate, or rsl-rl's Adam with a float one."""
-        if on and self.is_multi_gpu:
-            raise ConfigError("ppo.graph_update: not supported with multi-GPU training (torchrun); turn it off")
+        on = on and not self.is_multi_gpu  # the gradient all-reduce is not captured: eager steps
         if on == self.graph_update:
             return
         state = self.optimizer.state_dict()  # portable (float lr) if it was a graph optimizer
