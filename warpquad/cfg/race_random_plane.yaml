@@ -16,6 +16,7 @@ devices:
   # reward fail 3.9 / 2.6 / 4.3% of their own courses (seeds 0-2, H100, about 10 minutes a run,
   # three side by side) against 6.9 / 10.5 / 7.5% for 4,096 envs and 600 iterations, fly circle
   # laps at 0.97-0.99x the specialist's, and meet every bar on seeds 1 and 2 (BENCHMARKS.md).
+  # 1,500 iterations (8.3 min a run with the captured update) still fail 3.0-4.6% of them.
   cuda: {num_envs: 16384, runner.max_iterations: 1000, reward.crash: -15.0, reward.gate_centre: 2.0}
 race:
   gate_mode: plane
