@@ -44,8 +44,9 @@ def test_cartpole_learns_to_balance(tmp_path):
 def test_hover_reaches_its_goal(tmp_path):
     """Stage 2 as a CPU user trains it (`train.py --task hover --device cpu`: 512 envs): crash_rate
     starts near 1, and the run reaches the task's goal (crash rate <= 0.01 and final distance <=
-    0.10 m) within 100 of its 200 iterations. Seeds 0-2 reached it at iterations 42-50 (BENCHMARKS.md,
-    issue 22); the CPU repeats bit for bit on one host, so 100 leaves room for another host's rounding."""
+    0.10 m) within 100 of its 200 iterations. Seeds 0-5 reached it at iterations 46-49 (LeanPPO,
+    BENCHMARKS.md, issue 22); the CPU repeats bit for bit on one host, so 100 leaves room for
+    another host's (or mujoco-warp release's) rounding."""
     cfg = load_task_config("hover", ["runner.max_iterations=100", "runner.stop_at_goal=true"], device="cpu")
     trainer = Trainer(cfg, "cpu", tmp_path / "run", quiet=True)
     summary = trainer.learn()
