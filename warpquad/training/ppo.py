@@ -471,7 +471,7 @@ class LeanPPO(PPO):
                     self._adapt_learning_rate(kl_mean)
                 self.optimizer.zero_grad(set_to_none=True)  # a capture's backward allocates the grads in its pool
                 loss.backward()
-                if self.is_multi_gpu:  # never with graph_update (refused)
+                if self.is_multi_gpu:  # eager steps only: set_graph_update keeps a multi-GPU run eager
                     self.reduce_parameters()
                 nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
                 nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
