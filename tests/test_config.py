@@ -129,23 +129,25 @@ def test_an_override_steps_into_a_list_by_index():
 
 
 @pytest.mark.parametrize(
-    ("task", "why"),
+    ("task", "extra", "why"),
     [
-        ("hover", "needs lean_update"),  # hover trains with rsl-rl's update
-        ("race_circle_camera", "CNN actor"),  # a CNN actor takes rsl-rl's update
+        ("cartpole", [], "needs lean_update"),  # cart-pole trains with rsl-rl's update
+        ("hover", ["ppo.lean_update=false"], "needs lean_update"),
+        ("race_circle_camera", [], "CNN actor"),  # a CNN actor takes rsl-rl's update
     ],
 )
-def test_a_compiled_loss_where_nothing_would_compile_it_is_an_error(task, why):
+def test_a_compiled_loss_where_nothing_would_compile_it_is_an_error(task, extra, why):
     """ppo.compile_loss compiles LeanPPO's MLP loss: set where that loss is not trained, it is an
     error naming the key, not a silent no-op."""
     with pytest.raises(ConfigError, match=f"'ppo.compile_loss'.*{why}"):
-        load_task_config(task, ["ppo.compile_loss=true"])
+        load_task_config(task, [*extra, "ppo.compile_loss=true"])
 
 
 @pytest.mark.parametrize(
     ("task", "extra", "why"),
     [
-        ("hover", [], "needs lean_update"),  # rsl-rl's update has no graph
+        ("cartpole", [], "needs lean_update"),  # rsl-rl's update has no graph
+        ("hover", ["ppo.lean_update=false"], "needs lean_update"),
         ("race_circle_camera", ["ppo.lean_update=true"], "CNN actor"),  # a CNN actor takes rsl-rl's update
     ],
 )
@@ -154,7 +156,9 @@ def test_a_graph_update_where_nothing_would_capture_it_is_an_error(task, extra, 
     with pytest.raises(ConfigError, match=f"'ppo.graph_update'.*{why}") as e:
         load_task_config(task, [*extra, "ppo.graph_update=true"])
     assert "\n" not in str(e.value)
-    assert load_task_config("hover", ["ppo.lean_update=true", "ppo.graph_update=true"]).ppo.graph_update
+    # hover's default, on both devices: LeanPPO with the captured update (eager steps on the CPU)
+    for device in ("cpu", "cuda"):
+        assert load_task_config("hover", device=device).ppo.graph_update
 
 
 def _run(code: str, **env: str) -> subprocess.CompletedProcess:

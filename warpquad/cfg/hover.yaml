@@ -12,15 +12,12 @@ num_envs: 4096
 # Twice the progress weight reached it at iterations 45 / 50 / 42 (seeds 0-2) and 49 / 48 / 45
 # (seeds 3-5) instead of 51 / 52 / 55 and 70 / 70 / 63, and the last checkpoints hover 0.01-0.02 m
 # from the target instead of 0.07-0.08 m; 3.0 ended one run at 3% crashes, 5.0 never reached it.
-# With that weight LeanPPO (rsl-rl's losses, less work per minibatch) reached it at iterations
-# 46-49 (seeds 0-5) against rsl-rl's update's 47-52, 1.20x sooner (mujoco-warp 4.0.1).
 devices:
   cpu:
     num_envs: 512
     ppo.desired_kl: 0.02
     ppo.gamma: 0.97
     reward.progress: 2.0
-    ppo.lean_update: true
     runner.max_iterations: 200
 seed: 0
 vehicle: cf2
@@ -47,6 +44,13 @@ reset:
   max_lin_vel: 0.5
   max_ang_vel: 1.0
 ppo:
+  # LeanPPO (rsl-rl's losses, less work per minibatch): on the CPU it reached the goal at iterations
+  # 46-49 (seeds 0-5) against rsl-rl's update's 47-52, 1.20x sooner (mujoco-warp 4.0.1). On a GPU
+  # its update is captured once as a CUDA graph and replayed (on the CPU the same steps run
+  # eagerly): an H100 reached the goal in 4.1 / 4.6 / 3.1 s against 13.1 / 14.1 / 11.1 s with
+  # rsl-rl's update (seeds 0-2).
+  lean_update: true
+  graph_update: true
   learning_rate: 1.0e-3
   schedule: adaptive
   num_learning_epochs: 5
