@@ -44,6 +44,7 @@ def collapse_stats(lp, min_steps: int = 5, tol: float = 1e-3) -> dict:
     per env; its crashes, the collapses before them and the collapses of episodes that did not crash."""
     from rsl_rl.modules.distribution import BetaDistribution
 
+    from warpquad.evaluation import race_episode_ends
     from warpquad.tasks.race.env import RaceEnv
 
     env, actor = lp.env, lp.runner.alg.actor
@@ -53,8 +54,8 @@ def collapse_stats(lp, min_steps: int = 5, tol: float = 1e-3) -> dict:
         raise ConfigError(f"{lp.checkpoint}: the actor has no Beta head (policy.distribution), nothing can collapse")
     n = env.num_envs
     obs, _ = env.reset()
-    open_course = ~env.env_loop.bool().cpu().numpy()
-    num_gates = env.env_num_gates.cpu().numpy().copy()
+    open_course = ~env.env_loop  # each env's first episode's course (they change at a respawn)
+    num_gates = env.env_num_gates.clone()
     done_at = np.full(n, -1)
     crashed = np.zeros(n, dtype=bool)
     run = np.zeros(n, dtype=np.int64)
@@ -72,12 +73,10 @@ def collapse_stats(lp, min_steps: int = 5, tol: float = 1e-3) -> dict:
             now = (run == min_steps) & (first < 0)
             first[now] = t - min_steps + 1
             obs, _, done, extras = env.step(lp.policy(obs))
-            new = done.bool().cpu().numpy() & live
-            ended = new & ~extras["time_outs"].bool().cpu().numpy()
-            # An open course flown to its last gate ends as a success, not a crash (as evaluation.py counts it).
-            completed = ended & open_course & (env.episode_gates.cpu().numpy() >= num_gates)
-            crashed |= ended & ~completed
-            done_at[new] = t
+            new = done.bool() & torch.as_tensor(live, device=done.device)
+            crash, _ = race_episode_ends(env, new, extras["time_outs"].bool(), open_course, num_gates)
+            crashed |= crash.cpu().numpy()
+            done_at[new.cpu().numpy()] = t
     after = crashed & (first >= 0) & (first <= done_at)
     lead_s = (done_at[after] - first[after] + 1) * env.step_dt
     q = (lambda p: float(np.percentile(lead_s, p))) if lead_s.size else (lambda p: None)

@@ -118,6 +118,17 @@ def evaluate(
     return run_episodes(lp.env, lp.policy) | {"perturbation": perturb, "start": start}
 
 
+def race_episode_ends(
+    env, new: torch.Tensor, time_outs: torch.Tensor, open_course: torch.Tensor, num_gates: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Of a race's episodes that ended this step (`new`, before the masked reset's counters move on):
+    the crashes, and the open courses flown to their last gate, which end as a success. Anything
+    else that is not a time-out is a crash."""
+    ended = new & ~time_outs
+    completed = ended & open_course & (env.episode_gates.long() >= num_gates)
+    return ended & ~completed, completed
+
+
 def run_episodes(env, policy) -> dict:
     """One episode in every env from a fresh reset; per-episode statistics gathered on the device.
     A multi-track race env (race_random's generated courses) flies each env's own track; its
@@ -153,11 +164,11 @@ def run_episodes(env, policy) -> dict:
                     lap_start = torch.where(lap_now, t + 1, lap_start)
                     laps = torch.where(lap_now, passed // num_gates, laps)
                 gates = torch.where(new, env.episode_gates.long(), gates)
-            ended = new & ~extras["time_outs"].bool()
-            if race:  # an open course flown to its last gate ends as a success
-                course = ended & open_course & (env.episode_gates.long() >= num_gates)
+            if race:
+                ended, course = race_episode_ends(env, new, extras["time_outs"].bool(), open_course, num_gates)
                 completed |= course
-                ended &= ~course
+            else:
+                ended = new & ~extras["time_outs"].bool()
             crashed |= ended
             finished |= new
     laps_all = torch.cat(lap_times) if lap_times else torch.zeros(0, device=dev)
