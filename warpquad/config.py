@@ -17,6 +17,7 @@ Task files and tracks ship inside the package (`warpquad/cfg/`) and are found th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -105,6 +106,14 @@ class PPOConfig:
     bakes in) runs eagerly as its warm-up, so the training is the eager update's. On the CPU the
     same steps run eagerly (no capture), and so do multi-GPU runs (their all-reduce is not captured).
     Composes with compile_loss."""
+    beta_floor: float | None = None
+    """With lean_update and a Beta head (alpha, beta = softplus(raw) + 1): a penalty
+    (floor - max(raw_alpha, raw_beta))^2 on each action dimension whose two raw outputs are both
+    below `floor`, summed over the dimensions and averaged over the minibatch. The entropy bonus
+    drives both toward -inf (Beta(1, 1), the uniform), where softplus passes no gradient and the
+    deterministic action is the midpoint (bench/action_collapse.py); the floor keeps the larger one
+    where the policy gradient still reaches it. A dimension at its bound (one raw output low, the
+    other high) is not penalised. None: no penalty."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the
@@ -114,6 +123,8 @@ class PPOConfig:
         require(self.lean_update or not self.compile_loss, "compile_loss", "needs lean_update: true")
         require(self.lean_update or not self.graph_update, "graph_update", "needs lean_update: true")
         require(self.aux_state_epochs >= 0, "aux_state_epochs", "must be >= 0")
+        require(self.beta_floor is None or math.isfinite(self.beta_floor), "beta_floor", "must be a finite number")
+        require(self.lean_update or self.beta_floor is None, "beta_floor", "needs lean_update: true")
 
 
 @dataclass
@@ -291,6 +302,12 @@ class TaskConfig:
             not (self.ppo.graph_update and (self.has_camera or d.teacher is not None)),
             "ppo.graph_update",
             "captures LeanPPO's MLP update; a camera task's CNN actor and a distillation run do not train with it",
+        )
+        require(
+            self.ppo.beta_floor is None
+            or (self.policy.distribution == "beta" and not self.has_camera and d.teacher is None),
+            "ppo.beta_floor",
+            "is read by LeanPPO's loss of a Beta head (policy.distribution: beta, no camera, no distillation)",
         )
         require(
             self.ppo.aux_state_epochs == 0 or (self.has_camera and d.teacher is None),

@@ -140,6 +140,7 @@ class LossHyper(NamedTuple):
     beta_scale: float
     beta_offset: float
     series_gamma: bool
+    beta_floor: float | None
 
 
 def minibatch_loss(
@@ -155,10 +156,11 @@ def minibatch_loss(
     old_values: torch.Tensor,
     returns: torch.Tensor,
     h: LossHyper,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """rsl-rl's PPO loss of one minibatch: (loss, value loss, surrogate loss, mean entropy, mean
-    KL(old || new)). A Beta head when `std` is None, else a Gaussian with that std. One function
-    from the networks' inputs to the loss, so that `torch.compile` can fuse all of it."""
+    KL(old || new), Beta floor penalty). A Beta head when `std` is None, else a Gaussian with that
+    std. One function from the networks' inputs to the loss, so that `torch.compile` can fuse all
+    of it."""
     if h.normalize_advantage and advantages.numel() > 1:
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     out = actor_mlp(actor_in)
@@ -176,7 +178,12 @@ def minibatch_loss(
         value_loss = (returns - values).square().mean()
     entropy_mean = entropy.mean()
     loss = surrogate_loss + h.value_coef * value_loss - h.entropy_coef * entropy_mean
-    return loss, value_loss, surrogate_loss, entropy_mean, kl.mean()
+    if std is None and h.beta_floor is not None:  # ppo.beta_floor: no dimension drifts to the flat uniform
+        floor_loss = (h.beta_floor - out.amax(dim=-2)).clamp_min(0.0).square().sum(-1).mean()
+        loss = loss + floor_loss
+    else:
+        floor_loss = torch.zeros((), device=loss.device)
+    return loss, value_loss, surrogate_loss, entropy_mean, kl.mean(), floor_loss
 
 
 @functools.cache
@@ -310,8 +317,16 @@ class LeanPPO(PPO):
     Multi-GPU training (torchrun) keeps the eager update: its gradient all-reduce is not captured.
     """
 
-    def __init__(self, *args: object, compile_loss: bool = False, graph_update: bool = False, **kwargs: object) -> None:
+    def __init__(
+        self,
+        *args: object,
+        compile_loss: bool = False,
+        graph_update: bool = False,
+        beta_floor: float | None = None,
+        **kwargs: object,
+    ) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.beta_floor = beta_floor
         self.set_compile_loss(compile_loss)
         # `capture`: replay a CUDA graph (graph_update on CUDA); False runs the same steps eagerly.
         self.graph_update = self.capture = False
@@ -405,6 +420,7 @@ class LeanPPO(PPO):
             float(dist._range_scale) if beta else 1.0,
             float(dist._range_offset) if beta else 0.0,
             self.compile_loss,
+            self.beta_floor if beta else None,
         )
 
     def update(self) -> dict[str, float]:
@@ -433,16 +449,17 @@ class LeanPPO(PPO):
         else:
             # Every epoch draws its minibatches from the same permutation: gather each tensor in
             # that order once, and a minibatch is a contiguous slice (no gather per minibatch).
-            sums = torch.zeros(3, device=self.device)  # value, surrogate, entropy
+            sums = torch.zeros(4, device=self.device)  # value, surrogate, entropy, beta floor
             self._gradient_steps(samples.map(lambda t: t[indices]), sums, hyper, beta, device_lr=False)
 
         self.actor.update_normalization(obs)  # type: ignore[arg-type]
         self.critic.update_normalization(obs)  # type: ignore[arg-type]
         self.storage.clear()
-        value, surrogate, entropy = (sums / (self.num_learning_epochs * self.num_mini_batches)).tolist()
+        value, surrogate, entropy, floor = (sums / (self.num_learning_epochs * self.num_mini_batches)).tolist()
         if self.graph_update:
             self.learning_rate = float(self._lr)
-        return {"value": value, "surrogate": surrogate, "entropy": entropy}
+        losses = {"value": value, "surrogate": surrogate, "entropy": entropy}
+        return {**losses, "beta_floor": floor} if hyper.beta_floor is not None else losses
 
     def _gradient_steps(
         self, batch: Samples, sums: torch.Tensor, hyper: LossHyper, beta: bool, device_lr: bool
@@ -460,7 +477,7 @@ class LeanPPO(PPO):
                 idx = slice(i * n // self.num_mini_batches, (i + 1) * n // self.num_mini_batches)
                 mb = batch.map(lambda t: t[idx])  # noqa: B023 (used at once)
                 std = None if beta else gaussian_std(dist)
-                loss, value_loss, surrogate_loss, entropy_mean, kl_mean = self._minibatch_loss(
+                loss, value_loss, surrogate_loss, entropy_mean, kl_mean, floor_loss = self._minibatch_loss(
                     actor.mlp, critic.mlp, mb.actor_in, mb.critic_in, mb.actions, mb.old, std,
                     mb.advantages, mb.old_log_prob, mb.old_values, mb.returns, hyper,
                 )  # fmt: skip
@@ -476,13 +493,13 @@ class LeanPPO(PPO):
                 nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
                 nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
                 self.optimizer.step()
-                sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy_mean.detach()])
+                sums += torch.stack([value_loss, surrogate_loss, entropy_mean, floor_loss]).detach()
 
     def _static_buffers(self, samples: Samples) -> tuple[Samples, torch.Tensor]:
         """The update's buffers at fixed addresses, allocated again only for new sizes."""
         shapes = tuple((t.shape, t.dtype) for t in samples.tensors())
         if self._static is None or self._static[0] != shapes:
-            self._static = (shapes, samples.map(torch.empty_like), torch.zeros(3, device=self.device))
+            self._static = (shapes, samples.map(torch.empty_like), torch.zeros(4, device=self.device))
             self._reset_graph()
         return self._static[1], self._static[2]
 

@@ -208,7 +208,7 @@ def rsl_rl_train_cfg(cfg: TaskConfig) -> dict:
             "use_clipped_value_loss": p.use_clipped_value_loss,
             **({"aux_state_epochs": p.aux_state_epochs} if p.aux_state_epochs else {}),
             **(
-                {"compile_loss": p.compile_loss, "graph_update": p.graph_update}
+                {"compile_loss": p.compile_loss, "graph_update": p.graph_update, "beta_floor": p.beta_floor}
                 if p.lean_update and not p.aux_state_epochs
                 else {}
             ),
