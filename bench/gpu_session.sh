@@ -8,7 +8,8 @@
 #                  the last checkpoint of an N-iteration run where nothing depends on the count.
 #   STAGE=collect  waits until DEADLINE, SIGINTs what still runs, evaluates every last checkpoint at
 #                  once (race_random*: bench/track_eval.py on circle, split_s and the held-out set
-#                  and 4,096 episodes on the run's own courses; *_camera: play.py from the start
+#                  and 4,096 episodes on the run's own courses, and bench/action_collapse.py on
+#                  4,096 of them; *_camera: play.py from the start
 #                  pose and 100 random starts), packs $OUT/runs.tgz.
 set -uo pipefail
 out=${OUT:-/tmp/out}
@@ -92,6 +93,8 @@ collect)
         --specialist circle=2.92 --specialist split_s=8.44 --courses train --course-episodes 4096 \
         --json "$root/$n.tracks.json" \
         > "$root/$n.tracks.md" 2>&1 &
+      python bench/action_collapse.py --checkpoint "$ckpt" --device cuda --courses train --episodes 4096 \
+        --json "$root/$n.collapse.json" > "$root/$n.collapse.txt" 2>&1 &
       ;;
     *)
       ( python play.py --checkpoint "$ckpt" --device cuda --steps 1200 > "$root/$n.play.txt" 2>&1
@@ -103,6 +106,6 @@ collect)
   wait
   (cd "$root" && tar czf "$out/runs.tgz" --exclude='*.pt' . && \
     tar czf "$out/last_checkpoints.tgz" $(last_ckpts))
-  cat "$out/progress.txt"; tail -n 3 "$root"/*.play.txt "$root"/*.random.txt "$root"/*.tracks.md
+  cat "$out/progress.txt"; tail -n 3 "$root"/*.play.txt "$root"/*.random.txt "$root"/*.tracks.md "$root"/*.collapse.txt
   ;;
 esac
