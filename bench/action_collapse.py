@@ -1,10 +1,10 @@
 """How often a Beta policy gives up before it crashes.
 
 rsl-rl's Beta head takes alpha, beta = softplus(raw) + 1. Where the actor's raw outputs are all
-far below zero, every action dimension is Beta(1, 1): the uniform, which is the maximum of the
-entropy bonus. The deterministic action is then the midpoint of the range, with zero body rates,
-and softplus's gradient there is sigmoid(raw), about 0. A state where the policy collapsed this way
-has no gradient that could teach it to act.
+far below zero, every action dimension is Beta(1, 1): the uniform. The deterministic action is
+then the midpoint of the range, with zero body rates, and softplus's gradient there is
+sigmoid(raw), about 0. PPO drives a head there by itself where every sampled action failed (it
+does so without an entropy bonus too); `ppo.beta_floor` keeps it off (BENCHMARKS.md, issue 25).
 
 The script flies a race checkpoint deterministically, one episode per env, from the start pose.
 It uses the checkpoint's own courses (`--courses train`) or one track (`--track`). A step counts as
