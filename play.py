@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     add_override_argument(p, "for the rollout, e.g. --set hover.target_index=1 (repeatable)")
     args = p.parse_args(argv)
     try:
-        from warpquad.evaluation import evaluate, perturbation_overrides
+        from warpquad.evaluation import evaluate, start_overrides
         from warpquad.playback import export, load_policy, rollout
         from warpquad.tasks.race.config import track_overrides
         from warpquad.training import checkpoint_config, load_checkpoint
@@ -73,12 +73,13 @@ def main(argv: list[str] | None = None) -> int:
             overrides += track_overrides(args.track)
         cfg = checkpoint_config(Path(args.checkpoint), load_checkpoint(args.checkpoint))
         race = cfg.task == "race"
-        # The rollout flies the nominal vehicle, whatever randomisation the policy trained under.
-        rollout_overrides = [*perturbation_overrides("nominal", cfg), *overrides]
+        # The rollout flies the nominal vehicle, whatever randomisation the policy trained under; a
+        # race, one episode as long as the rollout from the track's start pose, as a race is flown.
+        rollout_overrides = start_overrides(cfg, "pose" if race else "random")
         if race:
-            # One episode as long as the rollout, from the track's start pose, as a race is flown.
             seconds = args.steps * cfg.sim.physics_dt * cfg.sim.substeps
-            rollout_overrides = ["race.start_gate=fixed", f"termination.episode_length_s={seconds}", *rollout_overrides]
+            rollout_overrides.append(f"termination.episode_length_s={seconds}")
+        rollout_overrides += overrides
         lp = load_policy(args.checkpoint, args.num_envs, device, rollout_overrides)
         if race and lp.env.num_tracks > 1:  # a lap, a plot and a recording are of one track
             raise ConfigError(

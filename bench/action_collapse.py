@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the result to this JSON file")
     args = p.parse_args(argv)
     try:
-        from warpquad.evaluation import perturbation_overrides
+        from warpquad.evaluation import OWN_COURSES, start_overrides
         from warpquad.playback import load_policy
         from warpquad.tasks.race.config import track_overrides
         from warpquad.training import checkpoint_config, load_checkpoint
@@ -123,17 +123,15 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("--episodes and --min-steps must be >= 1, --episode-s and --tol > 0")
         path = Path(args.checkpoint)
         cfg = checkpoint_config(path, load_checkpoint(path))
+        if cfg.task != "race":
+            raise ConfigError(f"{path} is a '{cfg.task}' checkpoint: this needs a race checkpoint")
         # As bench/track_eval.py flies it: the nominal vehicle, from the start pose (perturbed); on its
         # own courses drawn uniformly, whatever sampling it trained with.
         overrides = [
-            *perturbation_overrides("nominal", cfg),
-            "race.start_gate=fixed",
+            *start_overrides(cfg, "pose"),
             f"termination.episode_length_s={args.episode_s}",
+            *(track_overrides(args.track) if args.track else OWN_COURSES),
         ]
-        if args.track:
-            overrides += track_overrides(args.track)
-        else:
-            overrides += ["race.curriculum=uniform", "race.track_sampling=uniform"]
         lp = load_policy(path, args.episodes, pick_device(args.device), [*overrides, *args.overrides])
         result = collapse_stats(lp, args.min_steps, args.tol)
         if args.json:

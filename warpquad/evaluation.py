@@ -90,6 +90,26 @@ def perturbation_overrides(name_or_file: str, cfg: TaskConfig) -> list[str]:
     return reset + section_overrides(data)
 
 
+def start_overrides(cfg: TaskConfig, start: str = "random", perturb: str = "nominal") -> list[str]:
+    """The overrides a checkpoint is flown under for evaluation: its randomisation reset to the
+    perturbation set `perturb`, and for a race the start: 'random' (random start gates, no
+    start-pose take-offs, whatever training mixed in) or 'pose' (the track's start pose, perturbed
+    by the spawn noise)."""
+    extra = perturbation_overrides(perturb, cfg)
+    if cfg.task == "race":
+        extra += (
+            ["race.start_gate=random", "race.start_pose_prob=0.0"] if start == "random" else ["race.start_gate=fixed"]
+        )
+    elif start != "random":
+        raise ConfigError(f"--start {start} needs a race task (this checkpoint is '{cfg.task}')")
+    return extra
+
+
+OWN_COURSES = ("race.curriculum=uniform", "race.track_sampling=uniform")
+"""A multi-course checkpoint flown on its own courses: drawn uniformly over the levels and then over
+each level's courses, whatever curriculum or replay it trained with."""
+
+
 def evaluate(
     path: str | Path,
     device: str,
@@ -107,14 +127,7 @@ def evaluate(
 
     path = Path(path)
     cfg = checkpoint_config(path, load_checkpoint(path))
-    extra = perturbation_overrides(perturb, cfg)
-    if cfg.task == "race":
-        extra += (
-            ["race.start_gate=random", "race.start_pose_prob=0.0"] if start == "random" else ["race.start_gate=fixed"]
-        )
-    elif start != "random":
-        raise ConfigError(f"--start {start} needs a race task (this checkpoint is '{cfg.task}')")
-    lp = load_policy(path, episodes, device, [*extra, *(overrides or [])])
+    lp = load_policy(path, episodes, device, [*start_overrides(cfg, start, perturb), *(overrides or [])])
     return run_episodes(lp.env, lp.policy) | {"perturbation": perturb, "start": start}
 
 
@@ -416,7 +429,7 @@ def evaluate_courses(
         raise ConfigError(f"--courses fresh needs a checkpoint trained on generated courses ({checkpoint} was not)")
     if not levels and len(cfg.race.tracks) < 2:
         raise ConfigError(f"{checkpoint} was trained on one track: evaluate it with --track")
-    extra = ["race.curriculum=uniform", "race.track_sampling=uniform"]
+    extra = list(OWN_COURSES)
     if courses == "fresh":
         extra += [f"race.generator.{k}.seed={g.seed + FRESH_SEED_OFFSET}" for k, g in enumerate(levels)]
     if episode_s is not None:
