@@ -113,7 +113,8 @@ class PPOConfig:
     drives both toward -inf (Beta(1, 1), the uniform), where softplus passes no gradient and the
     deterministic action is the midpoint (bench/action_collapse.py); the floor keeps the larger one
     where the policy gradient still reaches it. A dimension at its bound (one raw output low, the
-    other high) is not penalised. None: no penalty."""
+    other high) is not penalised. On race_random_plane's GPU default, -2.0 removed every collapse and
+    left the failure rate as it was (BENCHMARKS.md, issue 25). None: no penalty."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the
