@@ -109,12 +109,14 @@ class PPOConfig:
     beta_floor: float | None = None
     """With lean_update and a Beta head (alpha, beta = softplus(raw) + 1): a penalty
     (floor - max(raw_alpha, raw_beta))^2 on each action dimension whose two raw outputs are both
-    below `floor`, summed over the dimensions and averaged over the minibatch. The entropy bonus
-    drives both toward -inf (Beta(1, 1), the uniform), where softplus passes no gradient and the
-    deterministic action is the midpoint (bench/action_collapse.py); the floor keeps the larger one
-    where the policy gradient still reaches it. A dimension at its bound (one raw output low, the
-    other high) is not penalised. On race_random_plane's GPU default, -2.0 removed every collapse and
-    left the failure rate as it was (BENCHMARKS.md, issue 25). None: no penalty."""
+    below `floor`, summed over the dimensions and averaged over the minibatch. Where every sampled
+    action failed, PPO drives both toward -inf (with or without an entropy bonus): Beta(1, 1), the
+    uniform, where softplus passes no gradient and the deterministic action is the midpoint
+    (bench/action_collapse.py). The floor keeps the larger one where the gradient still reaches it.
+    A dimension at its bound (one raw output low, the other high) is not penalised. On
+    race_random_plane's GPU default, -2.0 removed every collapse and left the failure rate as it
+    was; on race_random (one seed) it cut the crashes four-fold (BENCHMARKS.md, issue 25). None: no
+    penalty."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the
