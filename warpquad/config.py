@@ -115,8 +115,8 @@ class PPOConfig:
     (bench/action_collapse.py). The floor keeps the larger one where the gradient still reaches it.
     A dimension at its bound (one raw output low, the other high) is not penalised. On
     race_random_plane's GPU default, -2.0 removed every collapse and left the failure rate as it
-    was; on race_random (one seed) it cut the crashes four-fold (BENCHMARKS.md, issue 25). None: no
-    penalty."""
+    was; on race_random (2 seeds) it cut the crashes 3-4x and slowed the split-S (BENCHMARKS.md).
+    None: no penalty."""
     aux_state_epochs: int = 0
     """A camera task's auxiliary loss (`warpquad.training.aux.StatePredictionPPO`): after each
     update, this many passes over the rollout in which the actor's last hidden layer predicts the
