@@ -132,7 +132,9 @@ def test_race_kernel_writes_every_slot_of_the_layout():
     """Width test of RACE_SLOTS: with each observation flag alone, none and all, the observation
     has num_obs columns, and the reset kernel writes every one of them (NaN-filled before)."""
     flags = [f.name for f in dataclasses.fields(RaceConfig) if f.type in (bool, "bool") and f.name.startswith("obs_")]
-    combos = [dict.fromkeys(flags, False), dict.fromkeys(flags, True)] + [{f: True} for f in flags]
+    needs = {"obs_third_gate": "obs_next_next_gate"}  # a flag that extends another's slots
+    combos = [dict.fromkeys(flags, False), dict.fromkeys(flags, True)]
+    combos += [{f: True, **({needs[f]: True} if f in needs else {})} for f in flags]
     for on in combos:
         overrides = {f"race__{k}": v for k, v in on.items()}
         env = warpquad.make_env("race_circle", num_envs=8, **overrides)

@@ -417,19 +417,23 @@ def test_gate_events_match_numpy():
 # -- observations ----------------------------------------------------------------------------------
 
 
-def test_gate_frame_observation_matches_numpy():
-    """obs_gate_frame: the target's and the next gate's opening corners, relative to the drone in
-    its body frame; obs_body_velocity: R^T v. Random poses on the split-S track (yawed gates)."""
+@pytest.mark.parametrize("third", [False, True])
+def test_gate_frame_observation_matches_numpy(third):
+    """obs_gate_frame: the target's and the next gate's opening corners (and, with obs_third_gate,
+    the gate's after that), relative to the drone in its body frame; obs_body_velocity: R^T v.
+    Random poses on the split-S track (yawed gates)."""
     n = 32
     env = warpquad.make_env(
         "race_splits",
         num_envs=n,
         race__obs_next_next_gate=True,
+        race__obs_third_gate=third,
         race__obs_gate_orientation=True,
         race__obs_gate_frame=True,
         race__obs_body_velocity=True,
     )
-    assert env.num_obs == 13 + 6 + 4 + 24 + 3 == env.view.obs.shape[1]
+    gates_ahead = 3 if third else 2
+    assert env.num_obs == 13 + 3 * gates_ahead + 4 + 12 * gates_ahead + 3 == env.view.obs.shape[1]
     rng = np.random.default_rng(2)
     pos = rng.uniform([-8, -6, 1], [12, 7, 5], (n, 3))
     quat = _random_quats(rng, n)
@@ -450,16 +454,18 @@ def test_gate_frame_observation_matches_numpy():
     sizes = np.array([g.size for g in env.track.gates])
     target = env.target_gate.numpy()
     signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]])
-    for slot, gate in enumerate([target, (target + 1) % env.num_gates]):
+    ahead = [(target + k) % env.num_gates for k in range(gates_ahead)]  # a loop: the gates wrap
+    corners_col = 13 + 3 * gates_ahead + 4
+    for slot, gate in enumerate(ahead):
+        np.testing.assert_allclose(obs[:, 13 + 3 * slot : 16 + 3 * slot], centres[gate], atol=1e-6)
         for c, (sy, sz) in enumerate(signs):
             local = np.stack([np.zeros(n), sy * sizes[gate, 0] / 2, sz * sizes[gate, 1] / 2], 1)
             corner = centres[gate] + _quat_rotate(gquats[gate], local)
             want = _quat_rotate(conj, corner - pos)
-            col = 23 + 12 * slot + 3 * c
+            col = corners_col + 12 * slot + 3 * c
             np.testing.assert_allclose(obs[:, col : col + 3], want, atol=2e-4)
-    np.testing.assert_allclose(obs[:, 47:50], _quat_rotate(conj, vel), atol=2e-4)
-    # The recipe's 16 come first, unchanged.
-    np.testing.assert_allclose(obs[:, 13:16], centres[target], atol=1e-6)
+    vel_col = corners_col + 12 * gates_ahead
+    np.testing.assert_allclose(obs[:, vel_col : vel_col + 3], _quat_rotate(conj, vel), atol=2e-4)
 
 
 # -- per-episode gate displacement ---------------------------------------------------------------
@@ -555,3 +561,12 @@ def test_num_obs_of_the_flags():
         "race_circle", **{"race.obs_gate_frame": True, "race.obs_next_next_gate": True, "race.obs_body_velocity": True}
     )
     assert cfg.race.num_obs == 16 + 3 + 24 + 3
+    cfg = warpquad.load_task_config(
+        "race_circle", **{"race.obs_gate_frame": True, "race.obs_next_next_gate": True, "race.obs_third_gate": True}
+    )
+    assert cfg.race.num_obs == 16 + 3 + 3 + 36
+
+
+def test_third_gate_needs_the_next_gate():
+    with pytest.raises(ConfigError, match="obs_third_gate.*obs_next_next_gate"):
+        warpquad.load_task_config("race_circle", **{"race.obs_third_gate": True})

@@ -246,6 +246,28 @@ def test_padded_gates_are_never_targeted_or_read(track_files):
     assert env.episode_stats()["laps_completed"] > 0  # laps round each env's own gate count
 
 
+def test_gates_ahead_stop_at_an_open_course_end(track_files):
+    """obs_third_gate on a loop and an open course: the two gates after the target wrap on the loop
+    (A, 3 gates: target 2 sees 0 and 1) and stay at the last gate of the open course (LINE, 4
+    gates: target 2 sees 3 and 3)."""
+    env = _multi(track_files, ["a", "line"], race__obs_next_next_gate=True, race__obs_third_gate=True)
+    track = env.track_index.numpy().copy()
+    assert set(track.tolist()) == {0, 1}
+    gates = _gates(env)
+    far = np.array([[0.0, 0.0, 2.8]])  # inside both boxes, away from every gate
+    for target, want in ((2, {0: (2, 0, 1), 1: (2, 3, 3)}), (3, {1: (3, 3, 3)})):
+        on = np.isin(track, list(want))
+        _place(env, np.tile(far, (env.num_envs, 1)), np.where(track == 0, target % 3, target))
+        env.post_physics()
+        obs = env.view.obs.numpy()
+        for t, ahead in want.items():
+            rows = (track == t) & on
+            for slot, gate in enumerate(ahead):
+                np.testing.assert_allclose(
+                    obs[rows, 13 + 3 * slot : 16 + 3 * slot], np.tile(gates[t][gate], (rows.sum(), 1)), atol=1e-6
+                )
+
+
 # -- open courses ------------------------------------------------------------------------------
 
 

@@ -327,6 +327,11 @@ class TaskConfig:
         """The observed slots in the order the task writes them (the task's layout, under its flags)."""
         raise NotImplementedError(f"task '{self.task}' declares no observation layout")
 
+    def actor_slots(self) -> list[Slot]:
+        """The actor's vector (the group 'policy'), in order: the whole observation unless the task
+        keeps some slots for the critic (which always sees `observation()`)."""
+        return self.observation()
+
 
 # ----------------------------------------------------------------------------------------------
 # Loading

@@ -321,7 +321,7 @@ def export_c(actor: nn.Module, cfg: TaskConfig, out_dir: str | Path, checkpoint:
     not fit the task config's observation layout.
     """
     code = _generate(actor_layers(actor))
-    groups = cfg.observation()  # the task's slots: one layout for the kernels and this header
+    groups = cfg.actor_slots()  # the actor's slots: one layout for the kernels and this header
     slots = [name for g in groups for name in g.c_names]
     if len(slots) != code.n_in:
         raise ConfigError(f"export_c: the actor takes {code.n_in} observations, task '{cfg.task}' has {len(slots)}")

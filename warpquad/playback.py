@@ -194,7 +194,7 @@ def export(lp: LoadedPolicy) -> list[Path]:
         layout.write_text("\n".join([head, *describe(slots), frames]) + "\n")
         print("export: no C export for a camera policy (its actor has convolutions); TorchScript and ONNX only")
         return [out / "policy.pt", out / "policy.onnx", layout]
-    slots = lp.cfg.observation()
+    slots = lp.cfg.actor_slots()
     head = f"Observation of task '{lp.cfg.task}' ({width(slots)} floats, SI units), the input of every export:"
     layout.write_text("\n".join([head, *describe(slots)]) + "\n")
     return [out / "policy.pt", out / "policy.onnx", layout, *export_c(lp.policy, lp.cfg, out, lp.checkpoint)]

@@ -34,6 +34,12 @@ RACE_SLOTS = (
         "centre of the gate after the target (an open course's last gate: itself), as the gate slot",
         ("obs_next_next_gate",),
     ),
+    Slot(
+        "third_gate",
+        XYZ,
+        "centre of the gate two after the target (an open course's last gate: itself), as the gate slot",
+        ("obs_next_next_gate", "obs_third_gate"),
+    ),
     Slot("gate_quat", WXYZ, "target gate orientation quaternion w, x, y, z", ("obs_gate_orientation",)),
     Slot("gate_corners", _CORNERS, "target gate's " + _CORNERS_DOC, ("obs_gate_frame",), "GATE_CORNER"),
     Slot(
@@ -42,6 +48,13 @@ RACE_SLOTS = (
         "the gate after the target's " + _CORNERS_DOC,
         ("obs_gate_frame", "obs_next_next_gate"),
         "NEXT_GATE_CORNER",
+    ),
+    Slot(
+        "third_gate_corners",
+        _CORNERS,
+        "the gate two after the target's " + _CORNERS_DOC,
+        ("obs_gate_frame", "obs_next_next_gate", "obs_third_gate"),
+        "THIRD_GATE_CORNER",
     ),
     Slot("body_vel", XYZ, "linear velocity (m/s), body frame", ("obs_body_velocity",)),
     Slot(
@@ -192,6 +205,10 @@ class RaceConfig:
     """Gate slots hold gate - position instead of absolute gate positions (recipe: absolute)."""
     obs_next_next_gate: bool = False
     """Append the gate after the target (3 more observations)."""
+    obs_third_gate: bool = False
+    """With obs_next_next_gate, also the gate after that (3 more; 12 more corners with
+    obs_gate_frame): the line through the next gate is set while passing the target, when a
+    two-gate observation does not show where the next gate's exit goes."""
     obs_gate_orientation: bool = False
     """Append the target gate's quaternion w,x,y,z (4 more observations)."""
     obs_gate_frame: bool = False
@@ -211,6 +228,9 @@ class RaceConfig:
     vehicle from a nominal one."""
     obs_last_action: bool = False
     """Append the action of this step (4 more; zeros after a reset)."""
+    critic_only: list[str] = field(default_factory=list)
+    """`obs_*` flags (each set) whose slots only the critic observes: an asymmetric critic that
+    values the state with more than the actor flies on (e.g. [obs_third_gate])."""
 
     def __post_init__(self) -> None:
         given = [k for k, v in (("track", self.track), ("tracks", self.tracks), ("generator", self.generator)) if v]
@@ -223,6 +243,17 @@ class RaceConfig:
         if not given:
             self.track = "circle"
         require(all(self.tracks), "tracks", "needs track names or YAML paths")
+        require(
+            self.obs_next_next_gate or not self.obs_third_gate,
+            "obs_third_gate",
+            "needs race.obs_next_next_gate (the gate it follows)",
+        )
+        slot_flags = {f for slot in RACE_SLOTS for f in slot.flags}
+        for flag in self.critic_only:
+            require(
+                flag in slot_flags, "critic_only", f"{flag!r} is not an observation flag (one of {sorted(slot_flags)})"
+            )
+            require(getattr(self, flag), "critic_only", f"lists {flag!r}, which is not set")
         require(self.curriculum_interval >= 1, "curriculum_interval", "must be >= 1")
         require(self.curriculum_floor > 0, "curriculum_floor", "must be > 0")
         require(self.track_floor > 0, "track_floor", "must be > 0")
@@ -253,6 +284,11 @@ class RaceTaskConfig(QuadTaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        require(
+            not (self.camera.enabled and self.race.critic_only),
+            "race.critic_only",
+            "must be empty with camera.enabled (the camera's actor sees no gate slot)",
+        )
         if self.camera.enabled:
             # The actor's proprioception is read from these slots of the (critic's) observation.
             require(self.race.obs_last_action, "race.obs_last_action", "must be true with camera.enabled")
@@ -267,9 +303,13 @@ class RaceTaskConfig(QuadTaskConfig):
         return self.camera.enabled
 
     def actor_slots(self) -> list[Slot]:
-        """What the actor sees beside the camera: the IMU (gyro, accelerometer) and its last action."""
-        names = ("rate", "acc") * self.camera.imu + ("last_action",) * self.camera.last_action
-        return [s for s in RACE_SLOTS if s.name in names]
+        """With a camera, what the actor sees beside it: the IMU (gyro, accelerometer) and its last
+        action. Else the observation without race.critic_only's slots."""
+        if self.camera.enabled:
+            names = ("rate", "acc") * self.camera.imu + ("last_action",) * self.camera.last_action
+            return [s for s in RACE_SLOTS if s.name in names]
+        hidden = set(self.race.critic_only)
+        return [s for s in self.observation() if not hidden & set(s.flags)]
 
     def observation(self) -> list[Slot]:
         return active(RACE_SLOTS, self.race)

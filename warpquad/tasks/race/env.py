@@ -172,6 +172,8 @@ class RaceEnv(QuadEnv):
             else:
                 shapes["depth"] = (cc.height, cc.width)
             self.camera = self._declare(CameraBuffers, per_shard=per_shard, shapes=shapes)
+        self._actor_columns: torch.Tensor | None = None
+        if cc.enabled or rc.critic_only:
             # The actor's vector: these columns of the observation (the critic's).
             cols = columns(RaceObsColumns, RACE_SLOTS, rc)
             index = [getattr(cols, s.name) + k for s in self.cfg.actor_slots() for k in range(s.width)]
@@ -210,12 +212,17 @@ class RaceEnv(QuadEnv):
 
     def _observations(self) -> TensorDict:
         """With a camera: the actor's groups 'policy' (IMU and last action) and 'camera' (frames,
-        newest first), and the critic's full state 'critic'."""
-        if not self.cfg.camera.enabled:
+        newest first), and the critic's full state 'critic'. With race.critic_only: 'policy' without
+        those slots, 'critic' the whole observation."""
+        if self._actor_columns is None:
             return super()._observations()
         obs = self.view.obs
-        camera = self.frame_history.ordered(self.view.image, lambda fn: self.sim.each_shard(lambda s: fn(s.lo, s.hi)))
-        groups = {"policy": obs[:, self._actor_columns], "camera": camera, "critic": obs.clone()}
+        groups = {"policy": obs[:, self._actor_columns]}
+        if self.cfg.camera.enabled:
+            groups["camera"] = self.frame_history.ordered(
+                self.view.image, lambda fn: self.sim.each_shard(lambda s: fn(s.lo, s.hi))
+            )
+        groups["critic"] = obs.clone()
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def camera_frames(self, env_index: int = 0) -> np.ndarray:

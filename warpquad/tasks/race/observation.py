@@ -45,6 +45,15 @@ def observe_gate_corners(
 
 
 @wp.func
+def next_gate_index(r: RaceParams, track: int, gate: int) -> int:
+    """The gate after `gate`: a loop wraps to gate 0, an open course's last gate is followed by itself."""
+    after = gate + 1
+    if after == r.gates.num_gates[track]:
+        after = wp.where(r.gates.loop[track], 0, gate)
+    return after
+
+
+@wp.func
 def accelerometer_noise(worldid: int, p: RandomizeParams, rng: wp.array(dtype=wp.uint32)) -> wp.vec3:
     std = p.obs_noise.acceleration
     if std == 0.0:  # no draws: runs without it repeat
@@ -71,15 +80,16 @@ def race_observation(
     pos = body_position(worldid, env)
     track = rb.track_index[worldid]
     target = rb.target_gate[worldid]
-    after = target + 1
-    if after == r.gates.num_gates[track]:
-        after = wp.where(r.gates.loop[track], 0, target)
+    after = next_gate_index(r, track, target)
     offset = wp.vec3(0.0)
     if r.obs_relative_gate:
         offset = pos
     write_vec3(env.obs, worldid, c.gate, race_gate(worldid, r, rb, track, target) - offset)
+    third = next_gate_index(r, track, after)
     if c.next_gate >= 0:
         write_vec3(env.obs, worldid, c.next_gate, race_gate(worldid, r, rb, track, after) - offset)
+    if c.third_gate >= 0:
+        write_vec3(env.obs, worldid, c.third_gate, race_gate(worldid, r, rb, track, third) - offset)
     if c.world_box >= 0:
         write_vec3(env.obs, worldid, c.world_box, pos - r.gates.world_low[track])
         write_vec3(env.obs, worldid, c.world_box + 3, r.gates.world_high[track] - pos)
@@ -94,6 +104,8 @@ def race_observation(
             observe_gate_corners(worldid, c.gate_corners, track, target, pos, quat, r, env, rb)
         if c.next_gate_corners >= 0:
             observe_gate_corners(worldid, c.next_gate_corners, track, after, pos, quat, r, env, rb)
+        if c.third_gate_corners >= 0:
+            observe_gate_corners(worldid, c.third_gate_corners, track, third, pos, quat, r, env, rb)
         if c.body_vel >= 0:
             write_vec3(env.obs, worldid, c.body_vel, quat_rotate_inv_wxyz(quat, vel))
         if c.acc >= 0:
