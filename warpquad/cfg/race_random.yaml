@@ -45,6 +45,12 @@ race:
 reward:
   alive: 0.0                   # as race_splits: on split_s-scale legs a +0.1 alive bonus made holding
                                # short of a gate worth more than passing it (BENCHMARKS.md)
+ppo:
+  # Keeps each Beta action dimension off the flat uniform, where softplus passes no gradient and
+  # 85-86% of the default's crashes on its own courses began (seeds 0, 1). On the CPU default,
+  # seeds 0-2: every last checkpoint laps the split-S from the start pose, where without it seed 2
+  # crashed on the dive (BENCHMARKS.md, issue 22).
+  beta_floor: -2.0
 policy:
   actor_hidden_dims: [128, 128]
   critic_hidden_dims: [128, 128]

@@ -56,6 +56,10 @@ reward:
   # (BENCHMARKS.md, issue 25).
   orientation: 0.0
   crash: -10.0
+ppo:
+  # Not race_random's floor: here it removed every collapse and left f where it was (3.6-4.2%, one
+  # held-out miss over 3 seeds, as without it; BENCHMARKS.md, issue 25).
+  beta_floor: null
 termination:
   # 12 s, not 8: a split_s-scale lap (39-68 m) hardly fits 8 s, so level 6's training success stayed
   # near 0 and the progress curriculum starved it (0.23 at the end against 0.56-0.81 with 12 s).
