@@ -49,7 +49,7 @@ ppo:
   # Keeps each Beta action dimension off the flat uniform, where softplus passes no gradient and
   # 85-86% of the default's crashes on its own courses began (seeds 0, 1). On the CPU default,
   # seeds 0-2: every last checkpoint laps the split-S from the start pose, where without it seed 2
-  # crashed on the dive (BENCHMARKS.md, issue 22).
+  # crashed after two gates from every start pose (BENCHMARKS.md, issue 22).
   beta_floor: -2.0
 policy:
   actor_hidden_dims: [128, 128]
