@@ -208,7 +208,8 @@ class RaceConfig:
     obs_third_gate: bool = False
     """With obs_next_next_gate, also the gate after that (3 more; 12 more corners with
     obs_gate_frame): the line through the next gate is set while passing the target, when a
-    two-gate observation does not show where the next gate's exit goes."""
+    two-gate observation does not show where the next gate's exit goes. Off: on the GPU default it
+    failed more of the run's own courses on every seed (BENCHMARKS.md, issue 25)."""
     obs_gate_orientation: bool = False
     """Append the target gate's quaternion w,x,y,z (4 more observations)."""
     obs_gate_frame: bool = False
