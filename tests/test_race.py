@@ -230,10 +230,12 @@ def test_body_rate_penalty_is_the_weighted_rate_norm():
     np.testing.assert_allclose(rewards[1] - rewards[0], -0.1 * rates[1], atol=1e-5)
 
 
-def _step_toward_gate_0(env, start: np.ndarray, quats: np.ndarray, vel: np.ndarray | None = None):
+def _step_toward_gate_0(
+    env, start: np.ndarray, quats: np.ndarray, vel: np.ndarray | None = None, phi: np.ndarray | None = None
+):
     """Reset `env`, place its drones at `start` (world) with attitudes `quats` (w, x, y, z) and linear
-    velocity `vel` (zero if None), target gate 0 with its potential, and take one zero-action step:
-    the step's rewards."""
+    velocity `vel` (zero if None), target gate 0 with its potential (`phi`; None: -|start - gate|),
+    and take one zero-action step: the step's rewards."""
     gate = np.array(env.track.gates[0].position)
     env.reset()
     env.view.qpos[:] = torch.tensor(np.concatenate([start, quats], axis=1), dtype=torch.float32)
@@ -242,7 +244,9 @@ def _step_toward_gate_0(env, start: np.ndarray, quats: np.ndarray, vel: np.ndarr
         env.view.qvel[:, :3] = torch.tensor(vel, dtype=torch.float32)
     if env.plane_gates:
         env.view.prev_pos[:] = torch.tensor(start, dtype=torch.float32)
-    env.view.potential[:] = -torch.tensor(np.linalg.norm(start - gate, axis=1))
+    if phi is None:
+        phi = -np.linalg.norm(start - gate, axis=1)
+    env.view.potential[:] = torch.tensor(phi)
     env.target_gate[:] = 0
     _, r, dones, _ = env.step(torch.zeros(len(start), 4))
     assert not dones.any()
@@ -282,6 +286,63 @@ def test_gate_axis_penalty_against_a_numpy_rederivation():
     np.testing.assert_allclose(rewards[1] - rewards[0], expected, atol=2e-6)
     assert abs(expected[3]) < 1e-9 and abs(expected[1]) < 1e-4  # beyond reach, on the axis
     assert expected[5] < expected[0] < expected[2] < -1e-3  # off the axis near the plane costs most
+
+
+def _gate_frame(quat) -> np.ndarray:
+    """The gate's rotation from MuJoCo's mju_quat2Mat (columns: its axes in the world)."""
+    import mujoco
+
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array(quat, dtype=np.float64))
+    return rot.reshape(3, 3)
+
+
+def test_progress_lateral_scales_the_offset_off_the_gate_axis():
+    """race.progress_lateral = k: the progress potential is -|(x, k y, z)| of the drone's offset in
+    the target gate's frame, at the spawn and over a step, so closing on the axis from the side pays
+    more than flying at the centre; k = 1 is the recipe's -|p - centre|."""
+    # Target gate 0 of the circle; drones at gate-frame offsets, each moving 4 m/s toward the axis
+    # line (-y) or toward the gate (+x), one level step.
+    local = np.array([[-2.0, 1.5, 0.2], [-1.0, 0.0, 0.0], [-3.0, -2.0, 0.5], [-1.5, 0.8, -0.3]])
+    dirs = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    gate = load_track("circle").gates[0]
+    rot = _gate_frame(gate.quat)
+    n = 8
+    x0 = local[np.arange(n) % len(local)]
+    start = np.array(gate.position) + x0 @ rot.T
+    vel = 4.0 * dirs[np.arange(n) % len(dirs)] @ rot.T
+
+    def phi(x: np.ndarray, k: float) -> np.ndarray:
+        return -np.linalg.norm(x * np.array([1.0, k, 1.0]), axis=1)
+
+    k = 3.0
+    rewards, after = {}, {}
+    for scale in (1.0, k):
+        env = warpquad.make_env("race_circle_plane", num_envs=n, device="cpu", race__progress_lateral=scale)
+        rewards[scale] = _step_toward_gate_0(env, start, np.tile(LEVEL, (n, 1)), vel, phi(x0, scale))
+        after[scale] = env.view.qpos[:, :3].numpy().astype(np.float64)
+    np.testing.assert_allclose(after[1.0], after[k], atol=1e-6)
+    x1 = (after[k] - np.array(gate.position)) @ rot
+    w = env.cfg.reward.progress
+    expected = w * ((phi(x1, k) - phi(x0, k)) - (phi(x1, 1.0) - phi(x0, 1.0)))
+    np.testing.assert_allclose(rewards[k] - rewards[1.0], expected, atol=2e-5)
+    gain = rewards[k] - rewards[1.0]
+    assert gain[0] > 0.05 and gain[3] > 0.05  # toward the axis line from the side: more than at k = 1
+    assert abs(gain[1]) < 1e-5  # on the axis, k changes nothing
+
+    # The spawn's potential, on each env's target gate.
+    env.reset()
+    pos = env.view.qpos[:, :3].numpy().astype(np.float64)
+    gates = env.track.gates
+    x = np.stack(
+        [(pos[i] - np.array(gates[t].position)) @ _gate_frame(gates[t].quat) for i, t in enumerate(env.target_gate.tolist())]
+    )
+    np.testing.assert_allclose(env.view.potential.numpy(), phi(x, k), atol=1e-5)
+
+
+def test_progress_lateral_below_one_is_a_config_error():
+    with pytest.raises(ConfigError, match="progress_lateral"):
+        warpquad.make_env("race_circle_plane", num_envs=4, device="cpu", race__progress_lateral=0.5)
 
 
 @pytest.mark.parametrize("mode", ["plane", "sphere"])

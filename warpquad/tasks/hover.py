@@ -16,7 +16,7 @@ import warp as wp
 from warpquad.buffers import fill, params_struct
 from warpquad.config import TerminationConfig
 from warpquad.env import CRASHED, NON_FINITE, TIME_OUT, EnvBuffers, state_is_finite
-from warpquad.math import in_box, quat_from_euler_wxyz
+from warpquad.math import in_box, potential, quat_from_euler_wxyz
 from warpquad.schema import require
 from warpquad.sim import Shard
 from warpquad.tasks.quad import (
@@ -132,7 +132,7 @@ def hover_reward(
     crashed = not finite
     if finite:
         pos = body_position(worldid, env)
-        reward = shaping_reward(worldid, p, pos, h.target, env, qb)
+        reward = shaping_reward(worldid, p, potential(pos, h.target), env, qb)
         dist = wp.length(pos - h.target)
         crashed = not in_box(pos, h.world_low, h.world_high)
     time_out = (not crashed) and steps >= p.max_episode_steps
@@ -159,7 +159,7 @@ def hover_spawn(
     pitch = wp.randf(state, -h.max_tilt_rad, h.max_tilt_rad)
     yaw = wp.randf(state, -h.max_yaw_rad, h.max_yaw_rad)
     quat = quat_from_euler_wxyz(roll, pitch, yaw)
-    spawn_tail(worldid, pos, quat, h.max_lin_vel, h.max_ang_vel, h.target, state, env, qb)
+    spawn_tail(worldid, pos, quat, h.max_lin_vel, h.max_ang_vel, potential(pos, h.target), state, env, qb)
 
 
 @wp.kernel

@@ -25,7 +25,6 @@ from warpquad.buffers import fill
 from warpquad.config import TaskConfig
 from warpquad.control import ControllerConfig, ctbr_control, ctbr_params
 from warpquad.env import EnvBuffers, WarpEnv, begin_episode, close_step
-from warpquad.math import potential
 from warpquad.observation import WXYZ, XYZ, Slot
 from warpquad.randomize import (
     Airframe,
@@ -128,13 +127,12 @@ def body_position(worldid: int, env: EnvBuffers) -> wp.vec3:
 def shaping_reward(
     worldid: int,
     p: QuadParams,
-    pos: wp.vec3,
-    target: wp.vec3,
+    phi: float,
     env: EnvBuffers,
     qb: QuadBuffers,
 ) -> float:
-    """Progress toward `target` (the potential advances) plus the orientation and tilt penalties."""
-    phi = potential(pos, target)
+    """Progress, the advance of the potential to `phi` (e.g. `potential(pos, target)`), plus the
+    orientation and tilt penalties."""
     progress = phi - qb.potential[worldid]
     qb.potential[worldid] = phi
     qx, qy, qz = env.qpos[worldid, 4], env.qpos[worldid, 5], env.qpos[worldid, 6]
@@ -178,13 +176,13 @@ def spawn_tail(
     quat: wp.vec4,
     max_lin_vel: float,
     max_ang_vel: float,
-    target: wp.vec3,
+    phi: float,
     rng_state: wp.uint32,
     env: EnvBuffers,
     qb: QuadBuffers,
 ):
     """The end of every quadcopter spawn: the pose, random velocities, the episode's vehicle, the
-    RNG state written back, the potential on the new target and zeroed episode counters."""
+    RNG state written back, the potential `phi` of the spawn on its target and zeroed episode counters."""
     state = rng_state
     for i in range(3):
         env.qpos[worldid, i] = pos[i]
@@ -195,7 +193,7 @@ def spawn_tail(
     state = randomize_airframe(worldid, qb.dr, qb.af, qb.cs, state)
     env.rng[worldid] = state
     begin_episode(worldid, env)
-    qb.potential[worldid] = potential(pos, target)
+    qb.potential[worldid] = phi
     qb.distance_sum[worldid] = 0.0
 
 

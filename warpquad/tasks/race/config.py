@@ -183,6 +183,12 @@ class RaceConfig:
     """'plane' gates: width of the frame around each opening (m); a crossing there is a crash."""
     gate_axis_range: float = 3.0
     """Distance from the target gate's plane (m) within which reward.gate_axis charges."""
+    progress_lateral: float = 1.0
+    """Scale of the offset along the target gate's lateral axis (its y: horizontal for an upright
+    gate) in the progress potential, -|(x, k y, z)| in the gate's frame. 1: the recipe's -|p - centre|;
+    above 1, closing on the gate's axis line from the side pays up to k times as much per metre as
+    flying at its centre, so a gate met at a sharp turn is approached along its axis. It is still a
+    potential: its maximum is the centre, and a leg's total depends only on where it starts and ends."""
     gate_pos_noise: float = 0.0
     """Per-episode gate displacement, uniform per axis in +- this (m), drawn per env and gate at
     every reset; reward, gate test and observation all see the displaced gates. 0: fixed gates."""
@@ -265,6 +271,7 @@ class RaceConfig:
         require(self.spawn_max_ang_vel >= 0, "spawn_max_ang_vel", "must be >= 0")
         require(self.gate_border >= 0, "gate_border", "must be >= 0")
         require(self.gate_axis_range > 0, "gate_axis_range", "must be > 0")
+        require(self.progress_lateral >= 1.0, "progress_lateral", "must be >= 1")
         require(self.gate_pos_noise >= 0, "gate_pos_noise", "must be >= 0")
 
     @property

@@ -6,7 +6,7 @@ from warpquad.curriculum import sample_track
 from warpquad.env import EnvBuffers
 from warpquad.math import quat_from_euler_wxyz
 from warpquad.tasks.quad import QuadBuffers, spawn_tail
-from warpquad.tasks.race.reward import race_gate
+from warpquad.tasks.race.reward import race_gate, race_potential
 from warpquad.tasks.race.types import RaceBuffers, RaceParams
 
 # Forward-only kernels: no adjoint code to generate and compile.
@@ -63,8 +63,8 @@ def race_spawn(
     if r.plane_gates:  # the first segment starts at the spawn
         rb.prev_pos[worldid] = pos
         rb.gate_event[worldid] = 0
-    target_pos = race_gate(worldid, r, rb, track, target)
-    spawn_tail(worldid, pos, quat, r.spawn_max_lin_vel, r.spawn_max_ang_vel, target_pos, state, env, qb)
+    phi = race_potential(worldid, r, rb, track, target, pos)
+    spawn_tail(worldid, pos, quat, r.spawn_max_lin_vel, r.spawn_max_ang_vel, phi, state, env, qb)
     if r.obs.acc >= 0:  # the first reading: at rest in the spawn's motion (specific force -g)
         rb.acc_prev_vel[worldid] = wp.vec3(env.qvel[worldid, 0], env.qvel[worldid, 1], env.qvel[worldid, 2])
     if r.obs.last_action >= 0:
