@@ -334,9 +334,8 @@ def test_progress_lateral_scales_the_offset_off_the_gate_axis():
     env.reset()
     pos = env.view.qpos[:, :3].numpy().astype(np.float64)
     gates = env.track.gates
-    x = np.stack(
-        [(pos[i] - np.array(gates[t].position)) @ _gate_frame(gates[t].quat) for i, t in enumerate(env.target_gate.tolist())]
-    )
+    targets = env.target_gate.tolist()
+    x = np.stack([(pos[i] - np.array(gates[t].position)) @ _gate_frame(gates[t].quat) for i, t in enumerate(targets)])
     np.testing.assert_allclose(env.view.potential.numpy(), phi(x, k), atol=1e-5)
 
 

@@ -188,7 +188,9 @@ class RaceConfig:
     gate) in the progress potential, -|(x, k y, z)| in the gate's frame. 1: the recipe's -|p - centre|;
     above 1, closing on the gate's axis line from the side pays up to k times as much per metre as
     flying at its centre, so a gate met at a sharp turn is approached along its axis. It is still a
-    potential: its maximum is the centre, and a leg's total depends only on where it starts and ends."""
+    potential: its maximum is the centre, and a leg's total depends only on where it starts and ends.
+    Off: at k = 2 on the CPU default it kept the held-out misses and slowed the circle lap
+    (BENCHMARKS.md, issue 25)."""
     gate_pos_noise: float = 0.0
     """Per-episode gate displacement, uniform per axis in +- this (m), drawn per env and gate at
     every reset; reward, gate test and observation all see the displaced gates. 0: fixed gates."""
