@@ -253,20 +253,25 @@ def _step_toward_gate_0(
     return r.numpy().copy()
 
 
+def _gate_frame(quat) -> np.ndarray:
+    """The gate's rotation from MuJoCo's mju_quat2Mat (columns: its axes in the world)."""
+    import mujoco
+
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.array(quat, dtype=np.float64))
+    return rot.reshape(3, 3)
+
+
 def test_gate_axis_penalty_against_a_numpy_rederivation():
     """reward.gate_axis pays w f^2 (1 - exp(-d_n^2 / 2v)) of the post-step position in the target
     gate's frame (from MuJoCo's mju_quat2Mat of the track's quaternion): 0 on the axis and beyond
     race.gate_axis_range from the plane, the same on both sides of the plane."""
-    import mujoco
-
     # Target gate 0 of the circle (1 m opening); drones at points given in the gate's frame.
     local = np.array(
         [[-1.0, 0.3, 0.1], [-0.5, 0.0, 0.0], [-2.0, -0.6, 0.3], [-3.5, 0.5, 0.0], [1.0, 0.4, 0.0], [-0.3, 0.45, -0.2]]
     )
     gate = load_track("circle").gates[0]
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.array(gate.quat, dtype=np.float64))
-    rot = rot.reshape(3, 3)  # columns: the gate's axes in the world
+    rot = _gate_frame(gate.quat)
     n = 12
     start = np.array(gate.position) + local[np.arange(n) % len(local)] @ rot.T
     w, reach = -0.3, 2.5
@@ -286,15 +291,6 @@ def test_gate_axis_penalty_against_a_numpy_rederivation():
     np.testing.assert_allclose(rewards[1] - rewards[0], expected, atol=2e-6)
     assert abs(expected[3]) < 1e-9 and abs(expected[1]) < 1e-4  # beyond reach, on the axis
     assert expected[5] < expected[0] < expected[2] < -1e-3  # off the axis near the plane costs most
-
-
-def _gate_frame(quat) -> np.ndarray:
-    """The gate's rotation from MuJoCo's mju_quat2Mat (columns: its axes in the world)."""
-    import mujoco
-
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.array(quat, dtype=np.float64))
-    return rot.reshape(3, 3)
 
 
 def test_progress_lateral_scales_the_offset_off_the_gate_axis():
@@ -349,16 +345,12 @@ def test_gate_centre_pays_the_pass_margin(mode):
     """reward.gate_centre pays w (1 - max(|y| / (w/2), |z| / (h/2))) of the point where a hand-made
     straight flight crosses gate 0 of the circle (1 m opening), or w (1 - d / gate_radius) of a
     sphere pass, once, on the step of the pass, and nothing on a step without one."""
-    import mujoco
-
     # Drones 0.05 m before the plane at gate-frame offsets (y, z), flying 5 m/s along the gate's axis:
     # a crossing in a substep's test; the fourth starts 0.09 m back, a crossing in the step's last
     # segment; the last one starts 1 m back and passes nothing in one 0.02 s step.
     local = np.array([[-0.05, 0.0, 0.0], [-0.05, 0.25, 0.0], [-0.05, 0.1, -0.4], [-0.09, -0.3, 0.3], [-1.0, 0.1, 0.0]])
     gate = load_track("circle").gates[0]
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.array(gate.quat, dtype=np.float64))
-    rot = rot.reshape(3, 3)
+    rot = _gate_frame(gate.quat)
     n = len(local)
     start = np.array(gate.position) + local @ rot.T
     vel = np.tile(rot @ np.array([5.0, 0.0, 0.0]), (n, 1))
