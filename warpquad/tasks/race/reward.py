@@ -39,10 +39,10 @@ def race_gate(worldid: int, r: RaceParams, rb: RaceBuffers, track: int, gate: in
 
 
 @wp.func
-def race_potential(worldid: int, r: RaceParams, rb: RaceBuffers, track: int, gate: int, pos: wp.vec3) -> float:
-    """Progress potential toward gate `gate`: minus the distance to its centre, the offset along the
-    gate's lateral (y) axis scaled by race.progress_lateral (1: the recipe's -|p - centre|)."""
-    centre = race_gate(worldid, r, rb, track, gate)
+def race_potential(r: RaceParams, track: int, gate: int, centre: wp.vec3, pos: wp.vec3) -> float:
+    """Progress potential toward gate `gate` of `track`, whose (displaced) centre is `centre`: minus
+    the distance to it, the offset along the gate's lateral (y) axis scaled by race.progress_lateral
+    (1: the recipe's -|p - centre|)."""
     if r.progress_lateral == 1.0:
         return potential(pos, centre)
     local = to_gate_frame(pos, centre, r.gates.world_to_gate[track, gate])
@@ -109,7 +109,7 @@ def race_reward(
         pos = body_position(worldid, env)
         target = rb.target_gate[worldid]
         gate = race_gate(worldid, r, rb, track, target)
-        reward = shaping_reward(worldid, p, race_potential(worldid, r, rb, track, target, pos), env, qb)
+        reward = shaping_reward(worldid, p, race_potential(r, track, target, gate, pos), env, qb)
         w_body_rate = p.reward[RaceTerm.BODY_RATE]
         if w_body_rate != 0.0:
             rates = wp.vec3(env.qvel[worldid, 3], env.qvel[worldid, 4], env.qvel[worldid, 5])
@@ -148,7 +148,7 @@ def race_reward(
                 finished = not r.gates.loop[track]  # an open course is done: a success
             rb.target_gate[worldid] = target
             # Re-base the potential on the new target: no progress jump at the switch.
-            qb.potential[worldid] = race_potential(worldid, r, rb, track, target, pos)
+            qb.potential[worldid] = race_potential(r, track, target, race_gate(worldid, r, rb, track, target), pos)
             if passed % num_gates == 0:
                 record_lap(env.stats, float(steps - rb.lap_start[worldid]) * r.step_dt)
                 rb.lap_start[worldid] = steps

@@ -63,7 +63,7 @@ def race_spawn(
     if r.plane_gates:  # the first segment starts at the spawn
         rb.prev_pos[worldid] = pos
         rb.gate_event[worldid] = 0
-    phi = race_potential(worldid, r, rb, track, target, pos)
+    phi = race_potential(r, track, target, race_gate(worldid, r, rb, track, target), pos)
     spawn_tail(worldid, pos, quat, r.spawn_max_lin_vel, r.spawn_max_ang_vel, phi, state, env, qb)
     if r.obs.acc >= 0:  # the first reading: at rest in the spawn's motion (specific force -g)
         rb.acc_prev_vel[worldid] = wp.vec3(env.qvel[worldid, 0], env.qvel[worldid, 1], env.qvel[worldid, 2])
